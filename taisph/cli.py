@@ -209,7 +209,7 @@ def cmd_fragments(args) -> int:
 
 def cmd_pipeline(args) -> int:
     from taisph.config import load_scenario
-    from taisph.pipeline import run_pipeline
+    from taisph.pipeline import PipelineStopped, run_pipeline
 
     def log(msg: str) -> None:   # plain lines (no rich markup: messages name TOML [tables])
         print(msg, file=sys.stderr, flush=True)
@@ -220,8 +220,11 @@ def cmd_pipeline(args) -> int:
         result = run_pipeline(args.scenario, args.system, args.out, overrides=args.overrides,
                               nbody_years=args.nbody_years, mass_cut=args.mass_cut, redo=args.redo,
                               progress=not args.quiet, arch=args.arch, log=log)
+    except PipelineStopped as exc:   # one line: the stage that stopped and what a rerun does there
+        log(str(exc))
+        return 130
     except KeyboardInterrupt:
-        log("stopped; run the same command again to continue from the files written so far")
+        log("stopped before the first stage: run the same command again")
         return 130
     from taisph.analysis.fragments import summary_text
 

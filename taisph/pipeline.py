@@ -24,6 +24,14 @@ plots      plots/*.png (:mod:`taisph.plot`)                       always redrawn
 that runs makes the stamps of the later stages stale (their input hashes change), so nothing downstream
 is reused by mistake.
 
+Crash safety. The fragments and N-body stages write into a hidden temporary directory beside their final
+one and commit it, stamp included, with :func:`taisph.io.atomic.atomic_directory`; a stamp lists every
+output with its size and SHA-256 and is honoured only if all of them match (:func:`_valid_stamp`). A
+pipeline killed at any point therefore leaves each stage either complete (old or new) or absent, never a
+stamp beside another run's files; ``report.json`` is removed as soon as an earlier stage starts to rerun.
+The SPH stage resumes from its checkpoint; the fragments and N-body stages restart. Ctrl-C and SIGTERM
+raise :class:`PipelineStopped`, whose text is one line naming the stage and what a rerun does there.
+
 Collision orbit. In order: the ``collision`` argument (``--collision`` has no CLI form; use the table),
 ``[pipeline] collision`` of the scenario, the system's ``[collision]``, and else the default of
 :func:`default_collision_orbit`: the orbit of the embryo whose water mass fraction is closest to that of
@@ -35,13 +43,17 @@ scenario's ``[pipeline]`` table (:class:`taisph.config.pipeline.PipelineConfig`)
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import math
+import signal
 import sys
+import threading
 import time
 import warnings
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -52,12 +64,76 @@ from taisph.config import Scenario, load_scenario
 from taisph.config.loader import read_toml, validate_scenario
 from taisph.config.pipeline import PipelineConfig
 from taisph.errors import ConfigError, RunDirError
-from taisph.io.atomic import atomic_path
+from taisph.io.atomic import atomic_directory, atomic_path, is_temp_file, recover_directory
 from taisph.io.snapshots import list_snapshots, snapshot_index
 
 STAGES = ("sph", "fragments", "nbody", "plots")
 STAMP = "pipeline.json"
 REPORT = "report.json"
+
+
+class PipelineStopped(KeyboardInterrupt):
+    """Ctrl-C or SIGTERM stopped :func:`run_pipeline`; ``str(exc)`` is the one line saying in which stage
+    and what running the same command again will do (the CLI prints it and exits with 130)."""
+
+
+def _stop_message(stage: str, run_dir: Path) -> str:
+    """What a rerun does after a stop in ``stage`` (the SPH loop itself says it in :func:`_stage_sph`)."""
+    if stage == "sph":
+        if (run_dir / "checkpoint.h5").is_file():
+            return ("stopped in the sph stage; the checkpoint is written: run the same command again to resume "
+                    "the SPH run from it")
+        if (run_dir / "scenario.toml").is_file():
+            return ("stopped in the sph stage while the run was set up, before its first checkpoint: run the "
+                    "same command with --redo sph to start it again")
+        return "stopped in the sph stage before anything was written: run the same command again to start it"
+    if stage == "fragments":
+        return ("stopped in the fragments stage; its tables were being written aside and are not kept: run "
+                "the same command again to find the fragments again (the SPH run is reused)")
+    if stage == "nbody":
+        return ("stopped in the nbody stage; its archives were being written aside and are not kept: run the "
+                "same command again to restart the N-body integration from t = 0 (the SPH run and the fragment "
+                "tables are reused)")
+    return (f"stopped in the {stage} stage: run the same command again to reuse every stage and write the "
+            "report and plots anew")
+
+
+@contextmanager
+def _stopped_in(stage: str, run_dir: Path) -> Iterator[None]:
+    """Turn Ctrl-C / SIGTERM inside ``stage`` into :class:`PipelineStopped` with the stage's message."""
+    try:
+        yield
+    except PipelineStopped:
+        raise
+    except KeyboardInterrupt:
+        raise PipelineStopped(_stop_message(stage, run_dir)) from None
+
+
+def _sigterm_stops(func):
+    """Run ``func`` with SIGTERM (a batch scheduler's time limit) raising KeyboardInterrupt as Ctrl-C does,
+    so that every stage stops with its one line (main thread only; the SPH run's own deferred handler,
+    :class:`taisph.run.Runner`, takes over during its loop and restores this one)."""
+
+    @functools.wraps(func)
+    def wrapper(*args, **kwargs):
+        if threading.current_thread() is not threading.main_thread():
+            return func(*args, **kwargs)
+
+        def handler(signum, frame):
+            raise KeyboardInterrupt(signal.Signals(signum).name)
+
+        old = signal.signal(signal.SIGTERM, handler)
+        try:
+            return func(*args, **kwargs)
+        except PipelineStopped:
+            raise
+        except KeyboardInterrupt:   # between two stages: nothing is half-written
+            raise PipelineStopped("stopped between two stages: run the same command again to reuse the finished "
+                                  "stages and run the others") from None
+        finally:
+            signal.signal(signal.SIGTERM, old)
+
+    return wrapper
 
 
 @dataclass
@@ -99,6 +175,32 @@ def _read_stamp(path: Path) -> dict | None:
         return json.loads(path.read_text())
     except (OSError, ValueError):
         return None
+
+
+def _write_stamp(stage_dir: Path, stamp: dict, outputs: list[str]) -> None:
+    """Write the stage's stamp into ``stage_dir`` (still the temporary directory): its inputs and, for each
+    output file, the size and SHA-256 that :func:`_valid_stamp` checks before the stage is reused."""
+    files = {}
+    for name in outputs:
+        p = stage_dir / name
+        files[name] = {"size": p.stat().st_size, "sha256": _sha256(p)}
+    _write_json(stage_dir / STAMP, {**stamp, "outputs": files})
+
+
+def _valid_stamp(stage_dir: Path, inputs: dict) -> dict | None:
+    """The stage's stamp if it was made from ``inputs`` and every output it lists is there with the
+    recorded size and checksum; else None (the stage runs again)."""
+    stamp = _read_stamp(stage_dir / STAMP)
+    if not isinstance(stamp, dict) or stamp.get("inputs") != inputs or not isinstance(stamp.get("outputs"), dict):
+        return None
+    for name, rec in stamp["outputs"].items():
+        p = stage_dir / name
+        try:
+            if p.stat().st_size != rec["size"] or _sha256(p) != rec["sha256"]:
+                return None
+        except (OSError, KeyError, TypeError):
+            return None
+    return stamp
 
 
 def _write_json(path: Path, data: dict) -> None:
@@ -309,7 +411,12 @@ def _stage_sph(scenario_path: Path, scenario: Scenario, overrides: list[str], ru
         runner = Runner.fresh(scenario_path, run_dir, overrides, overwrite=redo, arch=arch)
         log(f"sph: {runner.sim.n:,} particles, dim {runner.sim.dim}, to t = {end:g} s -> {run_dir}")
         state = "ran"
-    summary = runner.run(progress=progress)
+    (run_dir / REPORT).unlink(missing_ok=True)   # a report on disk always describes the stages on disk
+    try:
+        summary = runner.run(progress=progress)
+    except KeyboardInterrupt:   # Runner.run wrote the checkpoint of the last complete step
+        raise PipelineStopped(f"stopped in the sph stage at t = {runner.sim.t:.6g} s of {end:g} s; the checkpoint "
+                              "is written: run the same command again to resume the SPH run from it") from None
     if summary.t_end < end * (1.0 - 1e-9):
         raise RunDirError(f"the SPH run stopped at t = {summary.t_end:.6g} s before end_time = {end:g} s "
                           f"(simulation.max_steps = {scenario.simulation.max_steps}); raise max_steps and run "
@@ -341,7 +448,7 @@ def _sph_report(run_dir: Path, scenario: Scenario, extra: dict) -> dict:
 
 def _stage_fragments(run_dir: Path, pcfg: PipelineConfig, linking_length: float, exclude_damaged: bool,
                      redo: bool, log) -> tuple[str, Path, dict]:
-    from taisph.analysis.fragments import analyse_run, select_snapshot
+    from taisph.analysis.fragments import analyse_run, select_snapshot, write_tables
 
     snap = select_snapshot(run_dir, pcfg.snapshot)
     tag = f"{snapshot_index(snap):05d}"
@@ -349,13 +456,20 @@ def _stage_fragments(run_dir: Path, pcfg: PipelineConfig, linking_length: float,
     h5 = out / f"fragments_{tag}.h5"
     inputs = {"snapshot": snap.name, "snapshot_sha256": _sha256(snap), "linking_length": linking_length,
               "exclude_damaged": exclude_damaged, "h_rule": "mean"}
-    stamp = _read_stamp(out / STAMP)
-    if not redo and h5.is_file() and stamp is not None and stamp.get("inputs") == inputs:
+    recover_directory(out)
+    stamp = None if redo else _valid_stamp(out, inputs)
+    if stamp is not None and h5.name in stamp["outputs"] and f"summary_{tag}.json" in stamp["outputs"]:
         summary = json.loads((out / f"summary_{tag}.json").read_text())
         log(f"fragments: reused ({h5})")
         return "reused", h5, summary
-    res = analyse_run(run_dir, snapshot_index(snap), linking_length, exclude_damaged=exclude_damaged)
-    _write_json(out / STAMP, {"stage": "fragments", "inputs": inputs, "output": h5.name})
+    log(f"fragments: finding fragments and aggregates in {snap}")
+    (run_dir / REPORT).unlink(missing_ok=True)   # a report on disk always describes the stages on disk
+    res = analyse_run(run_dir, snapshot_index(snap), linking_length, exclude_damaged=exclude_damaged,
+                      write=False)
+    # the tables of other snapshots (``taisph fragments RUN_DIR --snapshot K``) are kept
+    with atomic_directory(out, keep_others=True) as tmp:
+        files = write_tables(tmp, tag, res.fragments, res.aggregates, res.summary)
+        _write_stamp(tmp, {"stage": "fragments", "inputs": inputs}, [p.name for p in files.values()])
     log(f"fragments: {res.summary['n_fragments']} fragments, {res.summary['n_aggregates']} bound aggregates "
         f"at t = {res.summary['time']:.6g} s ({h5})")
     return "ran", h5, res.summary
@@ -372,9 +486,10 @@ def _stage_nbody(run_dir: Path, fragments_h5: Path, system, orbit, where: str, p
               "collision": orbit.model_dump(), "collision_from": where, "nbody_years": years,
               "mass_cut_kg": mass_cut, "integrator": pcfg.integrator, "n_samples": pcfg.n_samples,
               "perfect_merging": pcfg.perfect_merging, "density": pcfg.density}
-    stamp = _read_stamp(out / STAMP)
     report_path = out / REPORT
-    if not redo and report_path.is_file() and stamp is not None and stamp.get("inputs") == inputs:
+    recover_directory(out)
+    stamp = None if redo else _valid_stamp(out, inputs)
+    if stamp is not None and REPORT in stamp["outputs"]:
         log(f"nbody: reused ({report_path})")
         notes.extend(stamp.get("notes", []))
         return "reused", json.loads(report_path.read_text())
@@ -390,11 +505,21 @@ def _stage_nbody(run_dir: Path, fragments_h5: Path, system, orbit, where: str, p
         + (f"; replaces {setup.replaced_body}" if setup.replaced_body else "") + f"); {years:g} yr")
     for n in stage_notes:
         log(f"  note: {n}")
-    result = run_nbody(setup, years, out, pcfg.integrator, perfect_merging=pcfg.perfect_merging,
-                       n_samples=pcfg.n_samples)
-    _write_json(out / STAMP, {"stage": "nbody", "inputs": inputs, "notes": stage_notes})
+    (run_dir / REPORT).unlink(missing_ok=True)   # a report on disk always describes the stages on disk
+    # everything is written into a temporary directory and committed with its stamp at the end: a run
+    # stopped half-way leaves the previous nbody/ (or none), never its own partial archives
+    with atomic_directory(out) as tmp:
+        result = run_nbody(setup, years, tmp, pcfg.integrator, perfect_merging=pcfg.perfect_merging,
+                           n_samples=pcfg.n_samples)
+        water = json.loads(result.report_path.read_text())
+        for rec in (water.get("resolved"), water.get("perfect_merging")):
+            if isinstance(rec, dict) and rec.get("archive"):   # the archives' paths after the commit
+                rec["archive"] = str(out / Path(rec["archive"]).name)
+        _write_json(tmp / REPORT, water)
+        _write_stamp(tmp, {"stage": "nbody", "inputs": inputs, "notes": stage_notes},
+                     sorted(p.name for p in tmp.iterdir() if p.is_file() and not is_temp_file(p)))
     notes.extend(stage_notes)
-    return "ran", json.loads(result.report_path.read_text())
+    return "ran", water
 
 
 # --------------------------------------------------------------------------------------------------
@@ -405,6 +530,7 @@ def _stderr(msg: str) -> None:
     print(msg, file=sys.stderr, flush=True)
 
 
+@_sigterm_stops
 def run_pipeline(
     scenario: str | Path,
     system: str | Path | None = None,
@@ -471,56 +597,61 @@ def run_pipeline(
     notes: list[str] = []
 
     t0 = time.perf_counter()
-    stages["sph"], sph_extra = _stage_sph(scenario_path, cfg, overrides, run_dir, "sph" in redo_from,
-                                          progress, arch, log)
+    with _stopped_in("sph", run_dir):
+        stages["sph"], sph_extra = _stage_sph(scenario_path, cfg, overrides, run_dir, "sph" in redo_from,
+                                              progress, arch, log)
     wall["sph"] = time.perf_counter() - t0
     # whatever the SPH stage did, the fragments stage checks the snapshot's hash against its stamp
     t0 = time.perf_counter()
-    stages["fragments"], frag_h5, frag_summary = _stage_fragments(run_dir, pcfg, b, excl,
-                                                                  "fragments" in redo_from, log)
+    with _stopped_in("fragments", run_dir):
+        stages["fragments"], frag_h5, frag_summary = _stage_fragments(run_dir, pcfg, b, excl,
+                                                                      "fragments" in redo_from, log)
     wall["fragments"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
     wf = frag_summary["total_water_mass"] / frag_summary["total_mass"] if frag_summary["total_mass"] > 0 else 0.0
     orbit, where = _collision_orbit(collision, pcfg.collision, spec, wf, src)
-    stages["nbody"], water = _stage_nbody(run_dir, frag_h5, spec, orbit, where, pcfg, years, cut,
-                                          "nbody" in redo_from, log, notes)
+    with _stopped_in("nbody", run_dir):
+        stages["nbody"], water = _stage_nbody(run_dir, frag_h5, spec, orbit, where, pcfg, years, cut,
+                                              "nbody" in redo_from, log, notes)
     wall["nbody"] = time.perf_counter() - t0
 
-    report = {
-        "taisph_pipeline": 1,
-        "scenario": src,
-        "run_dir": str(run_dir),
-        "stages": stages,
-        "wall_s": wall,
-        "settings": {"system": system_name, "nbody_years": years, "mass_cut_kg": cut, "linking_length": b,
-                     "exclude_damaged": excl, "handoff": pcfg.handoff, "collision": orbit.model_dump(),
-                     "collision_from": where, "integrator": pcfg.integrator},
-        "sph": _sph_report(run_dir, cfg, sph_extra),
-        "fragments": frag_summary,
-        "water": water,
-        "notes": notes,
-    }
-    report_path = run_dir / REPORT
-    _write_json(report_path, report)
+    with _stopped_in("report", run_dir):
+        log(f"report: writing {run_dir / REPORT}" + (" and the plots" if plots else ""))
+        report = {
+            "taisph_pipeline": 1,
+            "scenario": src,
+            "run_dir": str(run_dir),
+            "stages": stages,
+            "wall_s": wall,
+            "settings": {"system": system_name, "nbody_years": years, "mass_cut_kg": cut, "linking_length": b,
+                         "exclude_damaged": excl, "handoff": pcfg.handoff, "collision": orbit.model_dump(),
+                         "collision_from": where, "integrator": pcfg.integrator},
+            "sph": _sph_report(run_dir, cfg, sph_extra),
+            "fragments": frag_summary,
+            "water": water,
+            "notes": notes,
+        }
+        report_path = run_dir / REPORT
+        _write_json(report_path, report)
 
-    plot_files: list[Path] = []
-    if plots:
-        from taisph.plot import plot_run
+        plot_files: list[Path] = []
+        if plots:
+            from taisph.plot import plot_run
 
-        t0 = time.perf_counter()
-        plot_files = plot_run(run_dir)
-        wall["plots"] = time.perf_counter() - t0
-        stages["plots"] = "ran"
-        log(f"plots: {len(plot_files)} PNGs in {run_dir / 'plots'}")
-    else:
-        stages["plots"] = "skipped"
-    report["stages"], report["wall_s"] = stages, wall
-    report["plots"] = [str(p) for p in plot_files]
-    _write_json(report_path, report)
+            t0 = time.perf_counter()
+            plot_files = plot_run(run_dir)
+            wall["plots"] = time.perf_counter() - t0
+            stages["plots"] = "ran"
+            log(f"plots: {len(plot_files)} PNGs in {run_dir / 'plots'}")
+        else:
+            stages["plots"] = "skipped"
+        report["stages"], report["wall_s"] = stages, wall
+        report["plots"] = [str(p) for p in plot_files]
+        _write_json(report_path, report)
     return PipelineResult(run_dir=run_dir, report=report, report_path=report_path, stages=stages, wall_s=wall,
                           fragments_summary=frag_summary, water_report=water, plots=plot_files, notes=notes)
 
 
-__all__ = ["STAGES", "PipelineResult", "default_collision_orbit", "read_fragment_tables", "resolve_system_path",
-           "run_pipeline", "sph_finished"]
+__all__ = ["STAGES", "PipelineResult", "PipelineStopped", "default_collision_orbit", "read_fragment_tables",
+           "resolve_system_path", "run_pipeline", "sph_finished"]
