@@ -122,16 +122,27 @@ def _sigterm_stops(func):
         def handler(signum, frame):
             raise KeyboardInterrupt(signal.Signals(signum).name)
 
-        old = signal.signal(signal.SIGTERM, handler)
+        def unraisable(info):
+            # raised while a C library ran a Python callback (REBOUND's collision resolver), the
+            # KeyboardInterrupt is dropped by ctypes: pass the stop on as SIGINT, which REBOUND's own
+            # handler (installed while it integrates) turns into a clean stop of the integration
+            if isinstance(info.exc_value, KeyboardInterrupt):
+                signal.raise_signal(signal.SIGINT)
+            else:
+                old_hook(info)
+
+        old, old_hook = signal.signal(signal.SIGTERM, handler), sys.unraisablehook
+        sys.unraisablehook = unraisable
         try:
             return func(*args, **kwargs)
         except PipelineStopped:
             raise
         except KeyboardInterrupt:   # between two stages: nothing is half-written
-            raise PipelineStopped("stopped between two stages: run the same command again to reuse the finished "
-                                  "stages and run the others") from None
+            raise PipelineStopped("stopped outside the stages (nothing was being written): run the same command "
+                                  "again to reuse the finished stages and run the others") from None
         finally:
             signal.signal(signal.SIGTERM, old)
+            sys.unraisablehook = old_hook
 
     return wrapper
 
