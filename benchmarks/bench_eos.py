@@ -34,8 +34,8 @@ def main() -> None:
     import taichi as ti
 
     from taisph.materials import build_param_table, load_material
+    from taisph.materials.evaluate import tabulate_material
     from taisph.sph.eos import eos_kernel
-    from taisph.sph.eos_table import tabulate_material
 
     basalt = load_material("basalt")
     rng = np.random.default_rng(1)

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from taisph.materials import build_param_table, load_material
+from taisph.materials.evaluate import evaluate_eos
 from taisph.sph.damage import SUPPORT_FACTOR, damage_limit, damage_rate
-from taisph.sph.eos import evaluate_eos
 from taisph.sph.hydro import stress_and_artificial_stress
 
 BASALT = load_material("basalt")

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from taisph.materials import load_material, material_from_dict
-from taisph.sph.eos import evaluate_eos, evaluate_eos_derivatives
+from taisph.materials.evaluate import evaluate_eos, evaluate_eos_derivatives
 
 # ---------------------------------------------------------------------------------------------------
 # Independent reference: Tillotson (1962) as written in Melosh (1989, App. II) / Benz & Asphaug (1999),

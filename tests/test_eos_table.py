@@ -10,10 +10,10 @@ import pytest
 from taisph.config import load_scenario
 from taisph.errors import ConfigError
 from taisph.materials import build_param_table, load_material
+from taisph.materials.evaluate import evaluate_eos, evaluate_eos_derivatives, tabulate_material
 from taisph.simulation import Simulation
 from taisph.sph import matparams as M
-from taisph.sph.eos import evaluate_eos, evaluate_eos_derivatives
-from taisph.sph.eos_table import _bilinear_np, read_table, tabulate_material, write_table
+from taisph.sph.eos_table import _bilinear_np, read_table, write_table
 
 from .helpers import scenario
 
@@ -247,7 +247,7 @@ def test_porous_material_on_a_tabulated_matrix_eos(tmp_path, rng):
     """The p–α model evaluates the matrix EOS at αρ: with the matrix as a fine table the porous pressure
     and sound speed follow the analytic ones to the table's interpolation error (the cs column of the
     table is the solid's; the porous sound speed interpolation of the model sits on top of it)."""
-    from taisph.sph.porosity import evaluate_porous_eos
+    from taisph.materials.evaluate import evaluate_porous_eos
 
     porous = load_material("porous_basalt")
     rho_s = np.linspace(0.8, 1.6, 161) * porous.rho0

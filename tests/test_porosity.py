@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 from taisph.materials import build_param_table, load_material
-from taisph.sph.eos import evaluate_eos
-from taisph.sph.porosity import distension_limit, distension_rate, evaluate_crush_curve, evaluate_porous_eos
+from taisph.materials.evaluate import evaluate_crush_curve, evaluate_eos, evaluate_porous_eos
+from taisph.sph.porosity import distension_limit, distension_rate
 
 PB = load_material("porous_basalt")
 BASALT = load_material("basalt")

@@ -5,12 +5,13 @@ File layout (see ``basalt.toml``)::
     name = "basalt"            # equals the file name
     description = "..."
     units = "SI"               # or "dimensionless" (test problems)
-    eos = "tillotson"          # ideal_gas | isothermal | murnaghan | tillotson | tabulated
+    eos = "tillotson"          # ideal_gas | isothermal | murnaghan | tillotson | tabulated | stiffened_gas
     eos_table = "t.h5"         # tabulated only: (rho, u) table file (taisph.sph.eos_table), relative
                                # paths are relative to the file that names them
     is_water = false           # counted as water by the water bookkeeping
     has_strength = true        # deviatoric stress evolved (solid) or not (fluid)
-    rho0 = 2700.0              # ... flat parameter keys, see PARAMETERS below
+    rho0 = 2700.0              # ... flat parameter keys: declared beside each model in taisph.sph
+                               # (taisph.sph.matparams.SPEC lists them all), see PARAMETERS below
     [[weibull_alternatives]]   # other published flaw distributions (documentation, not used)
     k = 4e35
     m = 9.0
@@ -47,7 +48,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import math
-from dataclasses import dataclass, field
+from dataclasses import field
 from functools import cache
 from importlib import resources
 from pathlib import Path
@@ -57,115 +58,34 @@ import numpy as np
 
 from taisph.errors import ConfigError, MaterialError
 from taisph.sph import matparams as M
+from taisph.sph.eos import EOS_BY_NAME
+from taisph.sph.eos_table import read_table
+from taisph.sph.params import BASE
+from taisph.sph.porosity import PARAMS as POROSITY
+from taisph.sph.strength import PARAMS as STRENGTH
 
 try:  # Python >= 3.11
     import tomllib
 except ModuleNotFoundError:  # pragma: no cover - Python 3.10
     import tomli as tomllib  # type: ignore[no-redef]
 
-SUPPORTED_EOS = ("ideal_gas", "isothermal", "murnaghan", "tillotson", "tabulated")
-YIELD_MODELS = {
-    "none": M.YIELD_NONE,
-    "von_mises": M.YIELD_VON_MISES,
-    "drucker_prager": M.YIELD_DRUCKER_PRAGER,
-    "collins": M.YIELD_COLLINS,
-}
+SUPPORTED_EOS = tuple(EOS_BY_NAME)
+YIELD_MODELS: dict[str, int] = dict(M.YIELD_IDS)
 UNITS = ("SI", "dimensionless")
 
-# parameter key -> (kind, column of the parameter table or None)
+# parameter key -> (kind, column of the parameter table or None), from the one specification M.SPEC
 PARAMETERS: dict[str, tuple[str, int | None]] = {
-    "description": ("str", None),
-    "units": ("str", None),
-    "eos": ("str", M.EOS_ID),
-    "eos_table": ("path", None),
-    "is_water": ("bool", None),
-    "has_strength": ("bool", M.HAS_STRENGTH),
-    "rho0": ("float", M.RHO0),
-    "cs_min": ("float", M.CS_MIN),
-    "p_min": ("float", M.P_MIN),
-    "rho_min_frac": ("float", M.RHO_MIN_FRAC),
-    "gamma": ("float", M.GAMMA),
-    "cs0": ("float", M.CS0),
-    "bulk_modulus": ("float", M.BULK_K0),
-    "murnaghan_n": ("float", M.MURN_N),
-    "till_A": ("float", M.TIL_A),
-    "till_B": ("float", M.TIL_B),
-    "till_E0": ("float", M.TIL_E0),
-    "till_Eiv": ("float", M.TIL_EIV),
-    "till_Ecv": ("float", M.TIL_ECV),
-    "till_a": ("float", M.TIL_a),
-    "till_b": ("float", M.TIL_b),
-    "till_alpha": ("float", M.TIL_ALPHA),
-    "till_beta": ("float", M.TIL_BETA),
-    "shear_modulus": ("float", M.SHEAR_MU),
-    "yield_stress": ("float", M.YIELD_Y),
-    "yield_model": ("str", M.YIELD_MODEL),
-    "cohesion": ("float", M.COHESION),
-    "friction_intact": ("float", M.FRICTION_I),
-    "friction_damaged": ("float", M.FRICTION_D),
-    "yield_limit": ("float", M.YIELD_M),
-    "melt_energy": ("float", M.MELT_U),
-    "weibull_k": ("float", M.WEIBULL_K),
-    "weibull_m": ("float", M.WEIBULL_M),
-    "crack_speed_frac": ("float", M.CRACK_SPEED_FRAC),
-    "porous": ("bool", M.POROUS),
-    "alpha0": ("float", M.ALPHA_0),
-    "p_elastic": ("float", M.P_E),
-    "p_solid": ("float", M.P_S),
-    "cs_porous": ("float", M.CS_POROUS),
+    p.key: ("str" if p.kind == "choice" else p.kind, None if p.column is None else M.COLUMN_OF[p.column])
+    for p in M.SPEC
 }
 # file key -> Material field, where they differ
-FIELD_OF = {"bulk_modulus": "K", "shear_modulus": "mu"}
-_TILLOTSON_KEYS = ("till_A", "till_B", "till_E0", "till_Eiv", "till_Ecv", "till_a", "till_b",
-                   "till_alpha", "till_beta")
+FIELD_OF = {p.key: p.field for p in M.SPEC if p.field != p.key}
+_CHOICE_IDS = {"eos": M.EOS_NAMES, "yield_model": M.YIELD_IDS}
+_FIELD_TYPE = {"float": float, "bool": bool, "str": str, "path": str, "choice": str}
 
 
-@dataclass(frozen=True)
-class Material:
-    """One material: EOS, elastic, plastic, fracture and porosity parameters (SI unless ``units``)."""
-
-    name: str
-    eos: str
-    rho0: float
-    eos_table: str = ""  # absolute path of the (rho, u) table of a tabulated EOS
-    description: str = ""
-    units: str = "SI"
-    is_water: bool = False
-    has_strength: bool = False
-    cs_min: float = 0.0
-    p_min: float = 0.0
-    rho_min_frac: float = 0.0
-    gamma: float = 0.0
-    cs0: float = 0.0
-    K: float = 0.0  # bulk modulus (file key bulk_modulus)
-    murnaghan_n: float = 0.0
-    till_A: float = 0.0
-    till_B: float = 0.0
-    till_E0: float = 0.0
-    till_Eiv: float = 0.0
-    till_Ecv: float = 0.0
-    till_a: float = 0.0
-    till_b: float = 0.0
-    till_alpha: float = 0.0
-    till_beta: float = 0.0
-    mu: float = 0.0  # shear modulus (file key shear_modulus)
-    yield_stress: float = 0.0
-    yield_model: str = "none"
-    cohesion: float = 0.0
-    friction_intact: float = 0.0
-    friction_damaged: float = 0.0
-    yield_limit: float = 0.0
-    melt_energy: float = 0.0
-    weibull_k: float = 0.0
-    weibull_m: float = 0.0
-    crack_speed_frac: float = 0.4
-    porous: bool = False
-    alpha0: float = 1.0
-    p_elastic: float = 0.0
-    p_solid: float = 0.0
-    cs_porous: float = 0.0
-    weibull_alternatives: tuple[tuple[float, float, str], ...] = ()
-    citations: dict[str, str] = field(default_factory=dict, compare=False)
+class _MaterialMethods:
+    """Derived quantities and conversions of :class:`Material` (its fields follow from ``M.SPEC``)."""
 
     @property
     def eos_id(self) -> int:
@@ -196,15 +116,16 @@ class Material:
     def param_row(self) -> np.ndarray:
         """This material as one row (shape (N_PARAMS,), float64) of the kernels' parameter table."""
         row = np.zeros(M.N_PARAMS, dtype=np.float64)
-        for key, (kind, col) in PARAMETERS.items():
-            if col is None:
+        for p in M.SPEC:
+            if p.column is None:
                 continue
-            value = getattr(self, FIELD_OF.get(key, key))
-            if key == "eos":
-                row[col] = M.EOS_NAMES[value]
-            elif key == "yield_model":
-                row[col] = YIELD_MODELS[value] if self.has_strength else M.YIELD_NONE
-            elif kind == "bool":
+            col = M.COLUMN_OF[p.column]
+            value = getattr(self, p.field)
+            if p.key == "yield_model" and not self.has_strength:
+                row[col] = M.YIELD_IDS["none"]   # a fluid never yields
+            elif p.kind == "choice":
+                row[col] = _CHOICE_IDS[p.key][value]
+            elif p.kind == "bool":
                 row[col] = 1.0 if value else 0.0
             else:
                 row[col] = float(value)
@@ -214,8 +135,6 @@ class Material:
         """The packed (ρ, u) table of a tabulated EOS for the kernels' parameter row, else None."""
         if self.eos != "tabulated":
             return None
-        from taisph.sph.eos_table import read_table
-
         return read_table(self.eos_table, key=f"materials.{self.name}.eos_table").packed()
 
     def replace(self, overrides: dict[str, Any], source: str | None = None) -> Material:
@@ -232,6 +151,22 @@ class Material:
 
     def _defaulted(self) -> set[str]:
         return {k for k, v in self.citations.items() if v.startswith("taisph default")}
+
+
+def _material_fields() -> list[tuple[Any, ...]]:
+    required = [(p.field, _FIELD_TYPE[p.kind]) for p in M.SPEC if p.default is None]
+    optional = [(p.field, _FIELD_TYPE[p.kind], field(default=p.default)) for p in M.SPEC if p.default is not None]
+    return [("name", str), *required, *optional,
+            ("weibull_alternatives", tuple[tuple[float, float, str], ...], field(default=())),
+            ("citations", dict[str, str], field(default_factory=dict, compare=False))]
+
+
+Material = dataclasses.make_dataclass("Material", _material_fields(), bases=(_MaterialMethods,), frozen=True)
+Material.__module__ = __name__  # pickles as taisph.materials.library.Material
+Material.__doc__ = """One material: EOS, elastic, plastic, fracture and porosity parameters (SI unless ``units``).
+
+Fields: ``name``, one per parameter of ``taisph.sph.matparams.SPEC`` (the TOML key, except ``K`` for
+bulk_modulus and ``mu`` for shear_modulus), ``weibull_alternatives`` and ``citations`` (key -> source)."""
 
 
 def _library_dir():
@@ -302,149 +237,93 @@ def _unknown_key_reason() -> str:
     return "unknown material parameter; known: " + ", ".join(PARAMETERS)
 
 
+class _Checks:
+    """The context the models' checks see (taisph.sph.params.CheckContext): errors name the file, key, value."""
+
+    def __init__(self, name: str, v: dict[str, Any], citations: dict[str, str], origin: dict[str, str | None],
+                 file: str | None) -> None:
+        self.name, self._v, self._citations, self._origin, self._file = name, v, citations, origin, file
+        self.eos = None
+
+    def source_of(self, key: str) -> str | None:
+        return self._origin.get(key, self._file)
+
+    def err(self, key: str, value: object, reason: str) -> ConfigError:
+        return ConfigError(self.source_of(key), f"materials.{self.name}.{key}", value, reason)
+
+    def default(self, key: str, value: Any, why: str) -> None:
+        if key not in self._v:
+            self._v[key] = value
+            self._citations[key] = f"taisph default: {why}"
+
+
+def _parse(key: str, value: Any, ctx: _Checks) -> Any:
+    """One raw value checked against its declared kind (paths resolved against the file naming them)."""
+    kind = M.PARAM_OF_KEY[key].kind
+    if kind == "float":
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ctx.err(key, value, "must be a number")
+        value = float(value)
+        if math.isnan(value) or value == math.inf or (math.isinf(value) and key != "p_min"):
+            raise ctx.err(key, value, "must be finite" + (" (or -inf)" if key == "p_min" else ""))
+    elif kind == "bool":
+        if not isinstance(value, bool):
+            raise ctx.err(key, value, "must be true or false")
+    elif kind == "path":
+        if not isinstance(value, str) or not value:
+            raise ctx.err(key, value, "must be a file path")
+        origin = ctx.source_of(key)
+        base = Path(origin).parent if origin else Path.cwd()
+        value = str((base / Path(value).expanduser()).resolve())
+    elif not isinstance(value, str):
+        raise ctx.err(key, value, "must be a string")
+    return value
+
+
 def _build(name: str, raw: dict[str, Any], citations: dict[str, str], alts: list[dict[str, Any]],
            file: str | None, overrides: dict[str, Any], source: str | None) -> Material:
-    origin = {k: file for k in raw}
+    """Check a material's parameters and fill in the defaults, in the order: kinds, EOS, strength and yield
+    model, EOS limits, fracture, porosity (each model's own checks: taisph.sph.*)."""
+    origin: dict[str, str | None] = {k: file for k in raw}
     for key, value in overrides.items():
         if key not in PARAMETERS:
             raise ConfigError(source, f"materials.{name}.{key}", value, _unknown_key_reason())
         raw[key] = value
         origin[key] = source
         citations[key] = f"override from {source or 'caller'}"
-
-    def err(key: str, value: object, reason: str) -> ConfigError:
-        return ConfigError(origin.get(key, file), f"materials.{name}.{key}", value, reason)
-
     v: dict[str, Any] = {}
+    ctx = _Checks(name, v, citations, origin, file)
     for key, value in raw.items():
-        kind = PARAMETERS[key][0]
-        if kind == "float":
-            if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise err(key, value, "must be a number")
-            value = float(value)
-            if math.isnan(value) or value == math.inf or (math.isinf(value) and key != "p_min"):
-                raise err(key, value, "must be finite" + (" (or -inf)" if key == "p_min" else ""))
-        elif kind == "bool":
-            if not isinstance(value, bool):
-                raise err(key, value, "must be true or false")
-        elif kind == "path":
-            if not isinstance(value, str) or not value:
-                raise err(key, value, "must be a file path")
-            base = Path(origin[key]).parent if origin.get(key) else Path.cwd()
-            value = str((base / Path(value).expanduser()).resolve())
-        elif not isinstance(value, str):
-            raise err(key, value, "must be a string")
-        v[key] = value
+        v[key] = _parse(key, value, ctx)
 
-    def default(key: str, value: Any, why: str) -> None:
-        if key not in v:
-            v[key] = value
-            citations[key] = f"taisph default: {why}"
-
-    # --- EOS
     eos = v.get("eos")
     if eos is None:
-        raise err("eos", None, f"required; one of {', '.join(SUPPORTED_EOS)}")
-    if eos not in SUPPORTED_EOS:
-        raise err("eos", eos, f"unknown EOS; one of {', '.join(SUPPORTED_EOS)}")
+        raise ctx.err("eos", None, f"required; one of {', '.join(SUPPORTED_EOS)}")
+    if eos not in EOS_BY_NAME:
+        raise ctx.err("eos", eos, f"unknown EOS; one of {', '.join(SUPPORTED_EOS)}")
+    ctx.eos = EOS_BY_NAME[eos]
     if "units" in v and v["units"] not in UNITS:
-        raise err("units", v["units"], f"one of {', '.join(UNITS)}")
+        raise ctx.err("units", v["units"], f"one of {', '.join(UNITS)}")
     if "rho0" not in v:
-        raise err("rho0", None, "required (reference density)")
+        raise ctx.err("rho0", None, "required (reference density)")
     if v["rho0"] <= 0:
-        raise err("rho0", v["rho0"], "must be > 0")
-    for key in ("cs_min", "bulk_modulus", "shear_modulus", "yield_stress", "cohesion", "friction_intact",
-                "friction_damaged", "yield_limit", "melt_energy", "weibull_k", "weibull_m", "cs0",
-                "till_A", "till_Eiv", "till_Ecv", "p_elastic", "p_solid", "cs_porous", "rho_min_frac"):
-        if key in v and v[key] < 0:
-            raise err(key, v[key], "must be >= 0")
-    if v.get("rho_min_frac", 0.0) >= 1.0:
-        raise err("rho_min_frac", v["rho_min_frac"], "must be < 1 (a fraction of rho0)")
+        raise ctx.err("rho0", v["rho0"], "must be > 0")
+    for key, value in v.items():
+        if M.PARAM_OF_KEY[key].nonneg and value < 0:
+            raise ctx.err(key, value, "must be >= 0")
+    for p in M.SPEC:
+        if p.fill is not None:
+            ctx.default(p.key, p.fill, p.why)
 
-    if eos == "ideal_gas":
-        if v.get("gamma", 0.0) <= 1.0:
-            raise err("gamma", v.get("gamma"), "ideal gas needs gamma > 1")
-    elif eos == "isothermal":
-        if v.get("cs0", 0.0) <= 0.0:
-            raise err("cs0", v.get("cs0"), "isothermal EOS needs cs0 > 0")
-    elif eos == "murnaghan":
-        if v.get("bulk_modulus", 0.0) <= 0.0:
-            raise err("bulk_modulus", v.get("bulk_modulus"), "Murnaghan EOS needs bulk_modulus > 0")
-        if v.get("murnaghan_n", 0.0) <= 0.0:
-            raise err("murnaghan_n", v.get("murnaghan_n"), "Murnaghan EOS needs n > 0")
-    elif eos == "tabulated":
-        from taisph.sph.eos_table import read_table
-
-        if "eos_table" not in v:
-            raise err("eos_table", None, "required for eos = 'tabulated' (an HDF5 (rho, u) table file)")
-        table = read_table(v["eos_table"], key=f"materials.{name}.eos_table", source=origin.get("eos_table"))
-        k_tab = table.bulk_modulus_at(v["rho0"], float(table.u[0]))
-        if "bulk_modulus" not in v and k_tab <= 0 and v.get("has_strength", False):
-            raise err("bulk_modulus", None, f"the table gives rho0 dp/drho = {k_tab:.4g} <= 0 at rho0; "
-                      "give bulk_modulus")
-        default("bulk_modulus", max(k_tab, 0.0), "bulk modulus K = rho0 dp/drho of the table at (rho0, "
-                "lowest u)")
-    else:  # tillotson
-        for key in _TILLOTSON_KEYS:
-            if key not in v:
-                raise err(key, None, "required for eos = 'tillotson'")
-        if v["till_A"] <= 0:
-            raise err("till_A", v["till_A"], "must be > 0")
-        if v["till_E0"] <= 0:
-            raise err("till_E0", v["till_E0"], "must be > 0")
-        if v["till_Ecv"] <= v["till_Eiv"]:
-            raise err("till_Ecv", v["till_Ecv"], f"must exceed till_Eiv = {v['till_Eiv']}")
-        default("bulk_modulus", v["till_A"], "bulk modulus K = Tillotson A")
-    default("bulk_modulus", 0.0, "no bulk modulus (gas)")
-    condensed = eos in ("murnaghan", "tillotson", "tabulated")
-    k_ref = v["till_A"] if eos == "tillotson" else v["bulk_modulus"]
-
-    # --- strength
-    default("has_strength", False, "fluid (no deviatoric stress)")
-    if v["has_strength"]:
-        if not condensed:
-            raise err("has_strength", True, f"a material with strength needs a condensed EOS, not {eos!r}")
-        if v.get("shear_modulus", 0.0) <= 0:
-            raise err("shear_modulus", v.get("shear_modulus"), "a material with strength needs > 0")
-    default("yield_model", "von_mises" if v["has_strength"] and v.get("yield_stress", 0.0) > 0 else "none",
-            "von Mises if a yield stress is given, else elastic")
-    ym = v["yield_model"]
-    if ym not in YIELD_MODELS:
-        raise err("yield_model", ym, f"one of {', '.join(YIELD_MODELS)}")
-    if v["has_strength"]:
-        if ym == "von_mises" and v.get("yield_stress", 0.0) <= 0:
-            raise err("yield_stress", v.get("yield_stress"), "von Mises yield needs yield_stress > 0")
-        if ym in ("drucker_prager", "collins") and v.get("friction_intact", 0.0) <= 0:
-            raise err("friction_intact", v.get("friction_intact"), f"{ym} needs friction_intact > 0")
-        if ym in ("drucker_prager", "collins") and v.get("yield_limit", 0.0) <= v.get("cohesion", 0.0):
-            raise err("yield_limit", v.get("yield_limit"), f"{ym} needs yield_limit > cohesion")
-
-    # --- limits
-    if condensed and v["has_strength"]:
-        default("p_min", -k_ref, "tension cut-off -A (Tillotson) or -K0 (Murnaghan) for a solid")
-    default("p_min", 0.0, "no tension in a fluid")
-    if condensed:
-        default("cs_min", 1e-3 * math.sqrt(k_ref / v["rho0"]), "1e-3 of the bulk sound speed sqrt(K/rho0)")
-    default("cs_min", 0.0, "no sound-speed floor for a gas")
-    default("rho_min_frac", 0.0, "no density floor")
-
-    # --- fracture, porosity
-    default("crack_speed_frac", 0.4, "crack speed 0.4 c_l (Benz & Asphaug 1994)")
-    if not 0.0 < v["crack_speed_frac"] <= 1.0:
-        raise err("crack_speed_frac", v["crack_speed_frac"], "must be in (0, 1]")
-    if v.get("weibull_k", 0.0) > 0 and v.get("weibull_m", 0.0) <= 0:
-        raise err("weibull_m", v.get("weibull_m"), "must be > 0 when weibull_k > 0")
-    default("porous", False, "no porosity model")
-    default("alpha0", 1.0, "no porosity (distension 1)")
-    if v["porous"]:
-        if v["alpha0"] <= 1.0:
-            raise err("alpha0", v["alpha0"], "porous material needs initial distension alpha0 > 1")
-        if v.get("p_solid", 0.0) <= v.get("p_elastic", 0.0):
-            raise err("p_solid", v.get("p_solid"), "must exceed p_elastic")
-        if v.get("cs_porous", 0.0) <= 0:
-            raise err("cs_porous", v.get("cs_porous"), "porous material needs cs_porous > 0")
-    elif v["alpha0"] < 1.0:
-        raise err("alpha0", v["alpha0"], "distension must be >= 1")
+    model = ctx.eos.params
+    for p in model.params:
+        if p.required and p.key not in v:
+            raise ctx.err(p.key, None, f"required for eos = {eos!r}")
+    if model.check is not None:
+        model.check(v, ctx)
+    ctx.default("bulk_modulus", 0.0, "no bulk modulus (gas)")
+    for block in (STRENGTH, BASE, M.FRACTURE, POROSITY):
+        block.check(v, ctx)
 
     alternatives = []
     for i, alt in enumerate(alts):

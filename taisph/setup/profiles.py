@@ -29,6 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from taisph.errors import ConfigError
+from taisph.materials.evaluate import evaluate_eos_derivatives
 from taisph.setup.bodies import BodyParticles, _axial
 from taisph.setup.shapes import Shape, Sphere, _unit_ball_volume
 
@@ -98,8 +99,6 @@ class HydrostaticProfile:
 
 
 def _eos_table(material, u: float, rho_lo: float, rho_hi: float, n: int) -> tuple[np.ndarray, np.ndarray]:
-    from taisph.sph.eos import evaluate_eos_derivatives
-
     rho = np.linspace(rho_lo, rho_hi, n)
     p, _, _ = evaluate_eos_derivatives(rho, u, material)
     return rho, np.asarray(p, dtype=float)
@@ -108,8 +107,6 @@ def _eos_table(material, u: float, rho_lo: float, rho_hi: float, n: int) -> tupl
 def surface_density(material, u: float = 0.0, p_surface: float = 0.0) -> float:
     """The density at which the EOS gives p(ρ, u) = p_surface (ρ₀ for a cold Tillotson/Murnaghan solid)."""
     from scipy.optimize import brentq
-
-    from taisph.sph.eos import evaluate_eos_derivatives
 
     def f(rho: float) -> float:
         return float(evaluate_eos_derivatives(rho, u, material)[0]) - p_surface

@@ -11,7 +11,8 @@ in an HDF5 file with the datasets
 
 and any attributes (``source``, ``material`` ...) for the provenance.  :func:`write_table` writes one,
 :func:`resample_rho_T` converts a (ρ, T) table (ANEOS, SESAME) to the (ρ, u) grid, and
-:func:`tabulate_material` tabulates an analytic EOS of the library (to check a converted table).
+:func:`taisph.materials.evaluate.tabulate_material` tabulates an analytic EOS of the library (to check a
+converted table).
 
 **Interpolation.**  In the cell ρ_i ≤ ρ ≤ ρ_{i+1}, u_j ≤ u ≤ u_{j+1}, with t = (ρ − ρ_i)/Δρ_i and
 s = (u − u_j)/Δu_j,
@@ -48,7 +49,7 @@ import numpy as np
 import taichi as ti
 
 from taisph.errors import ConfigError
-from taisph.sph.matparams import TAB_START
+from taisph.sph.params import TAB_START
 
 _HEADER = 7  # n_rho, n_u, has_cs, rho spacing kind, rho step, u spacing kind, u step
 SPACING_GENERAL = 0   # any increasing axis: bisection
@@ -205,20 +206,6 @@ def resample_rho_T(rho: np.ndarray, T: np.ndarray, p: np.ndarray, u: np.ndarray,
         if cs_out is not None:
             cs_out[i] = np.interp(u_axis, row, np.asarray(cs, dtype=np.float64)[i])
     return p_out, cs_out
-
-
-def tabulate_material(material: object, rho: np.ndarray, u: np.ndarray, path: str | Path,
-                      with_cs: bool = True) -> Path:
-    """Tabulate the analytic EOS of ``material`` (a :class:`taisph.materials.Material`) on the grid
-    ρ × u and write it to ``path``: p uncut (the material's p_min still applies when the table is used),
-    cs with the floor of the material."""
-    from taisph.sph.eos import evaluate_eos, evaluate_eos_derivatives
-
-    rr, uu = np.meshgrid(np.asarray(rho, float), np.asarray(u, float), indexing="ij")
-    p, _, _ = evaluate_eos_derivatives(rr, uu, material)
-    cs = evaluate_eos(rr, uu, material)[1] if with_cs else None
-    return write_table(path, rho, u, p, cs, source=f"taisph.sph.eos_table.tabulate_material({material.name!r})",
-                       eos=str(material.eos))
 
 
 @ti.func

@@ -40,25 +40,8 @@ import taichi as ti
 from taisph.sph.kernels import kernel_w, kernel_w_dwdr
 from taisph.sph.linalg import sym_eig
 from taisph.sph.matparams import HAS_STRENGTH
+from taisph.sph.pairs import matrix_at, store_matrix, store_vector
 from taisph.sph.porosity import porous_pressure_soundspeed
-
-
-@ti.func
-def _mat(a: ti.template(), i, dim: ti.template()):
-    return ti.Matrix([[a[i, r, c] for c in ti.static(range(dim))] for r in ti.static(range(dim))])
-
-
-@ti.func
-def _store_vec(a: ti.template(), i, val, dim: ti.template()):
-    for k in ti.static(range(dim)):
-        a[i, k] = val[k]
-
-
-@ti.func
-def _store_mat(a: ti.template(), i, val, dim: ti.template()):
-    for r in ti.static(range(dim)):
-        for c in ti.static(range(dim)):
-            a[i, r, c] = val[r, c]
 
 
 # Per-particle data read in the neighbour loops is packed into one row per particle ("array of
@@ -177,12 +160,12 @@ def density_gradients(pk: ti.types.ndarray(), nbr: ti.types.ndarray(), nnb: ti.t
                 grad = grad @ lmat.inverse()
         sym = 0.5 * (grad + grad.transpose())
         anti = 0.5 * (grad - grad.transpose())
-        _store_mat(eps_dot, i, sym, dim)
-        _store_mat(rot, i, anti, dim)
+        store_matrix(eps_dot, i, sym, dim)
+        store_matrix(rot, i, anti, dim)
         divv[i] = grad.trace()
         drho[i] = rhoi * dr
         rho_sum[i] = rs
-        _store_vec(dxdt, i, vi + xsph * xs, dim)
+        store_vector(dxdt, i, vi + xsph * xs, dim)
 
 
 @ti.kernel
@@ -210,8 +193,8 @@ def stress_and_artificial_stress(rho: ti.types.ndarray(), u: ti.types.ndarray(),
         if pi < 0.0:
             sig *= 1.0 - d
         if mp[mid, HAS_STRENGTH] > 0.5:
-            sig += (1.0 - d) * _mat(S, i, dim)
-        _store_mat(sigma, i, sig, dim)
+            sig += (1.0 - d) * matrix_at(S, i, dim)
+        store_matrix(sigma, i, sig, dim)
         ra = ti.Matrix.zero(float, dim, dim)
         if art_eps > 0.0:
             scale = -art_eps / (rho[i] * rho[i])
@@ -221,7 +204,7 @@ def stress_and_artificial_stress(rho: ti.types.ndarray(), u: ti.types.ndarray(),
                 if lam[a] > 0.0:
                     diag[a, a] = scale * lam[a]
             ra = vec @ diag @ vec.transpose()
-        _store_mat(art, i, ra, dim)
+        store_matrix(art, i, ra, dim)
 
 
 @ti.kernel
@@ -277,6 +260,6 @@ def forces(pk: ti.types.ndarray(), nbr: ti.types.ndarray(), nnb: ti.types.ndarra
             mj = pk[j, ti.static(_o("m", dim))]
             acc += mj * (a_pair @ gw - pi_ij * gw)
             de += mj * (-vij.dot(si @ gw) + 0.5 * pi_ij * vij.dot(gw))
-        _store_vec(dvdt, i, acc, dim)
+        store_vector(dvdt, i, acc, dim)
         du[i] = de
         max_mu[i] = mu_max

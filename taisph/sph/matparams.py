@@ -1,114 +1,93 @@
-"""Layout of the per-material parameter table shared by all Taichi kernels.
+"""The layout of the per-material parameter table that all Taichi kernels read, assembled from the models.
 
 Every material of a run is one row of a float array ``mp`` of shape ``(n_materials, N_PARAMS)``;
-kernels read ``mp[mat_i, RHO0]`` and so on.  The column indices below are module-level Python ints,
-so Taichi compiles them as constants.  The Python side fills the table from
-:class:`taisph.materials.Material` objects (see :func:`taisph.materials.library.param_row`).
+kernels read ``mp[mat_i, RHO0]`` and so on.  Each parameter is declared once, beside the physics that
+uses it (:mod:`taisph.sph.params` explains the declaration), in consecutive column blocks:
 
-EOS identifiers (column ``EOS_ID``):
+* :data:`taisph.sph.params.BASE`  EOS id, ρ₀, the EOS limits (cs_min, p_min, rho_min_frac), K
+* one block per equation of state (:mod:`taisph.sph.eos`, registered in ``EOS_MODELS``)
+* :mod:`taisph.sph.strength`  has_strength, μ, the yield model's id, melt energy
+* one block per yield model (:mod:`taisph.sph.yield_models`, registered in ``YIELD_MODELS``)
+* :data:`FRACTURE` below  Weibull flaws and crack speed (read by :mod:`taisph.sph.damage`)
+* :mod:`taisph.sph.porosity`  the p–α model
 
-* ``EOS_IDEAL``      ideal gas, p = (γ − 1) ρ u
-* ``EOS_MURNAGHAN``  p = (K₀/n) [(ρ/ρ₀)^n − 1]
-* ``EOS_TILLOTSON``  Tillotson (1962), all branches
-* ``EOS_ISOTHERMAL`` p = c₀² ρ (tests)
-* ``EOS_TABULATED``  p(ρ, u) bilinear in a (ρ, u) table (:mod:`taisph.sph.eos_table`); the table is stored
-  in the material's row from column ``TAB_START`` on (rows are padded to the longest table)
+then, from column ``TAB_START = N_PARAMS`` on, the (ρ, u) table of a tabulated EOS
+(:mod:`taisph.sph.eos_table`; rows are padded to the longest table).
+
+This module orders the blocks (:data:`BLOCKS`), checks that their columns tile ``0 .. N_PARAMS − 1``
+without gap or overlap, and derives :data:`SPEC` (every parameter, the table's columns in order, then the
+keys without a column), :data:`PARAM_NAMES`, :data:`PARAM_INDEX`, ``EOS_NAMES`` and the model ids.  It
+re-exports every column constant (``matparams.TIL_A`` ...) for numpy-side code and tests; a kernel
+module imports its columns from the module that declares them.
 """
 
 from __future__ import annotations
 
-EOS_IDEAL = 0
-EOS_MURNAGHAN = 1
-EOS_TILLOTSON = 2
-EOS_ISOTHERMAL = 3
-EOS_TABULATED = 4
+from taisph.sph import porosity, strength
+from taisph.sph.eos import EOS_MODELS
+from taisph.sph.params import BASE, TAB_START, Block, Param
+from taisph.sph.yield_models import YIELD_MODELS
 
-EOS_NAMES = {
-    "ideal_gas": EOS_IDEAL,
-    "murnaghan": EOS_MURNAGHAN,
-    "tillotson": EOS_TILLOTSON,
-    "isothermal": EOS_ISOTHERMAL,
-    "tabulated": EOS_TABULATED,
-}
 
-EOS_ID = 0  # one of EOS_* above
-RHO0 = 1  # reference (zero-pressure) density, kg/m^3
-CS_MIN = 2  # sound-speed floor, m/s
-P_MIN = 3  # minimum pressure (tension cut-off), Pa; p < P_MIN is set to P_MIN
-RHO_MIN_FRAC = 4  # density floor as a fraction of RHO0 (EOS evaluated at no less than this)
-GAMMA = 5  # adiabatic index
-CS0 = 6  # isothermal sound speed, m/s
-BULK_K0 = 7  # bulk modulus at zero pressure, Pa (also the elastic bulk modulus K)
-MURN_N = 8  # pressure derivative of the bulk modulus, n
-TIL_A = 9  # A, Pa
-TIL_B = 10  # B, Pa
-TIL_E0 = 11  # u0, J/kg
-TIL_EIV = 12  # u_iv (incipient vaporisation), J/kg
-TIL_ECV = 13  # u_cv (complete vaporisation), J/kg
-TIL_a = 14  # a
-TIL_b = 15  # b
-TIL_ALPHA = 16  # alpha
-TIL_BETA = 17  # beta
-HAS_STRENGTH = 18  # 1 for a solid (deviatoric stress evolved), 0 for a fluid
-SHEAR_MU = 19  # shear modulus, Pa
-YIELD_Y = 20  # von Mises yield stress Y (intact, pressure-independent), Pa
-YIELD_MODEL = 21  # 0 none (elastic), 1 von Mises, 2 Drucker-Prager, 3 Collins et al. 2004
-COHESION = 22  # c (Collins intact), Pa
-FRICTION_I = 23  # intact internal-friction coefficient mu_i
-FRICTION_D = 24  # damaged friction coefficient mu_d
-YIELD_M = 25  # limiting strength at high pressure Y_M (von Mises limit), Pa
-MELT_U = 26  # melt specific energy (strength -> 0 at u = MELT_U), J/kg; 0 switches weakening off
-WEIBULL_K = 27  # k, m^-3
-WEIBULL_M = 28  # m
-CRACK_SPEED_FRAC = 29  # crack growth speed as a fraction of the longitudinal wave speed (0.4)
-POROUS = 30  # 1 if the p-alpha model is on
-ALPHA_0 = 31  # initial distension
-P_E = 32  # elastic limit pressure, Pa
-P_S = 33  # full compaction pressure, Pa
-CS_POROUS = 34  # sound speed of the porous material, m/s
+def _check_fracture(v, ctx) -> None:
+    if not 0.0 < v["crack_speed_frac"] <= 1.0:
+        raise ctx.err("crack_speed_frac", v["crack_speed_frac"], "must be in (0, 1]")
+    if v.get("weibull_k", 0.0) > 0 and v.get("weibull_m", 0.0) <= 0:
+        raise ctx.err("weibull_m", v.get("weibull_m"), "must be > 0 when weibull_k > 0")
 
-N_PARAMS = 35
-TAB_START = N_PARAMS  # first column of a tabulated EOS (n_rho, n_u, has_cs, rho, u, p, cs)
-PARAM_NAMES: tuple[str, ...] = (
-    "EOS_ID",
-    "RHO0",
-    "CS_MIN",
-    "P_MIN",
-    "RHO_MIN_FRAC",
-    "GAMMA",
-    "CS0",
-    "BULK_K0",
-    "MURN_N",
-    "TIL_A",
-    "TIL_B",
-    "TIL_E0",
-    "TIL_EIV",
-    "TIL_ECV",
-    "TIL_a",
-    "TIL_b",
-    "TIL_ALPHA",
-    "TIL_BETA",
-    "HAS_STRENGTH",
-    "SHEAR_MU",
-    "YIELD_Y",
-    "YIELD_MODEL",
-    "COHESION",
-    "FRICTION_I",
-    "FRICTION_D",
-    "YIELD_M",
-    "MELT_U",
-    "WEIBULL_K",
-    "WEIBULL_M",
-    "CRACK_SPEED_FRAC",
-    "POROUS",
-    "ALPHA_0",
-    "P_E",
-    "P_S",
-    "CS_POROUS",
+
+# Declared here rather than in taisph.sph.damage, which imports its columns from this module.
+FRACTURE = Block("fracture", first=27, check=_check_fracture, params=(
+    Param("WEIBULL_K", "weibull_k", "Weibull flaw density k, m^-3 (0: no flaws)", nonneg=True),
+    Param("WEIBULL_M", "weibull_m", "Weibull exponent m", nonneg=True),
+    Param("CRACK_SPEED_FRAC", "crack_speed_frac", "crack growth speed / longitudinal wave speed", default=0.4,
+          fill=0.4, why="crack speed 0.4 c_l (Benz & Asphaug 1994)"),
+))
+WEIBULL_K, WEIBULL_M, CRACK_SPEED_FRAC = FRACTURE.columns
+
+# every block, in table order (models' blocks from their registries)
+BLOCKS: tuple[Block, ...] = (
+    BASE,
+    *sorted((m.params for m in EOS_MODELS), key=lambda b: b.first),
+    strength.PARAMS,
+    *sorted((m.params for m in YIELD_MODELS if m.params is not None), key=lambda b: b.first),
+    FRACTURE,
+    porosity.PARAMS,
 )
-PARAM_INDEX: dict[str, int] = {n: i for i, n in enumerate(PARAM_NAMES)}
 
-YIELD_NONE = 0
-YIELD_VON_MISES = 1
-YIELD_DRUCKER_PRAGER = 2
-YIELD_COLLINS = 3
+
+def _assemble() -> tuple[tuple[Param, ...], dict[str, int]]:
+    columns: list[tuple[int, Param]] = []
+    keyed: list[Param] = []
+    for block in BLOCKS:
+        cols = [p for p in block.params if p.column is not None]
+        columns += list(zip(block.columns, cols, strict=True))
+        keyed += [p for p in block.params if p.column is None]
+    columns.sort(key=lambda cp: cp[0])
+    got = [c for c, _ in columns]
+    if got != list(range(len(got))):
+        raise RuntimeError(f"parameter blocks do not tile the table columns 0..{len(got) - 1}: {got}")
+    if len(got) != TAB_START:
+        raise RuntimeError(f"{len(got)} scalar columns but TAB_START = {TAB_START} (taisph.sph.params): "
+                           "set TAB_START to the number of scalar columns")
+    spec = tuple(p for _, p in columns) + tuple(keyed)
+    keys = [p.key for p in spec]
+    dup = sorted({k for k in keys if keys.count(k) > 1})
+    if dup:
+        raise RuntimeError(f"material parameter key(s) declared twice: {', '.join(dup)}")
+    return spec, {p.column: c for c, p in columns}
+
+
+SPEC, COLUMN_OF = _assemble()
+N_PARAMS = len(COLUMN_OF)
+PARAM_NAMES: tuple[str, ...] = tuple(COLUMN_OF)
+PARAM_INDEX: dict[str, int] = dict(COLUMN_OF)
+PARAM_OF_KEY: dict[str, Param] = {p.key: p for p in SPEC}
+
+EOS_NAMES: dict[str, int] = {m.name: m.id for m in EOS_MODELS}
+YIELD_IDS: dict[str, int] = {m.name: m.id for m in YIELD_MODELS}
+
+# re-exports: every column constant and model id as a module attribute (matparams.TIL_A, EOS_TILLOTSON, ...)
+globals().update(COLUMN_OF)
+globals().update({f"EOS_{'IDEAL' if m.name == 'ideal_gas' else m.name.upper()}": m.id for m in EOS_MODELS})
+globals().update({f"YIELD_{m.name.upper()}": m.id for m in YIELD_MODELS})

@@ -33,11 +33,33 @@ and p = 0 at u = 0.
 """
 
 # no `from __future__ import annotations`: Taichi 1.7 needs evaluated kernel annotations
-import numpy as np
 import taichi as ti
 
 from taisph.sph.eos import pressure_derivatives, pressure_soundspeed
-from taisph.sph.matparams import ALPHA_0, CS_POROUS, P_E, P_MIN, P_S, POROUS
+from taisph.sph.params import P_MIN, Block, Param
+
+
+def _check(v, ctx):
+    if v["porous"]:
+        if v["alpha0"] <= 1.0:
+            raise ctx.err("alpha0", v["alpha0"], "porous material needs initial distension alpha0 > 1")
+        if v.get("p_solid", 0.0) <= v.get("p_elastic", 0.0):
+            raise ctx.err("p_solid", v.get("p_solid"), "must exceed p_elastic")
+        if v.get("cs_porous", 0.0) <= 0:
+            raise ctx.err("cs_porous", v.get("cs_porous"), "porous material needs cs_porous > 0")
+    elif v["alpha0"] < 1.0:
+        raise ctx.err("alpha0", v["alpha0"], "distension must be >= 1")
+
+
+PARAMS = Block("porosity", first=30, check=_check, params=(
+    Param("POROUS", "porous", "1 if the p-alpha model is on", kind="bool", default=False, fill=False,
+          why="no porosity model"),
+    Param("ALPHA_0", "alpha0", "initial distension", default=1.0, fill=1.0, why="no porosity (distension 1)"),
+    Param("P_E", "p_elastic", "elastic limit pressure, Pa", nonneg=True),
+    Param("P_S", "p_solid", "full compaction pressure, Pa", nonneg=True),
+    Param("CS_POROUS", "cs_porous", "sound speed of the porous material, m/s", nonneg=True),
+))
+POROUS, ALPHA_0, P_E, P_S, CS_POROUS = PARAMS.columns
 
 
 @ti.func
@@ -151,8 +173,9 @@ def distension_limit(alpha_p: ti.types.ndarray(), alpha_start: ti.types.ndarray(
 
 
 @ti.kernel
-def _crush_curve_kernel(p: ti.types.ndarray(), mat: ti.types.ndarray(), mp: ti.types.ndarray(),
-                        alpha: ti.types.ndarray(), dadp: ti.types.ndarray()):
+def crush_curve_kernel(p: ti.types.ndarray(), mat: ti.types.ndarray(), mp: ti.types.ndarray(),
+                       alpha: ti.types.ndarray(), dadp: ti.types.ndarray()):
+    """α(p[i]) and dα/dp of the crush curve of material mat[i] (tests, diagnostics)."""
     for i in range(p.shape[0]):
         mid = mat[i]
         cc = crush_curve(p[i], mp[mid, ALPHA_0], mp[mid, P_E], mp[mid, P_S])
@@ -161,38 +184,11 @@ def _crush_curve_kernel(p: ti.types.ndarray(), mat: ti.types.ndarray(), mp: ti.t
 
 
 @ti.kernel
-def _porous_eos_kernel(rho: ti.types.ndarray(), u: ti.types.ndarray(), alpha: ti.types.ndarray(),
-                       mat: ti.types.ndarray(), mp: ti.types.ndarray(), p: ti.types.ndarray(),
-                       cs: ti.types.ndarray()):
+def porous_eos_kernel(rho: ti.types.ndarray(), u: ti.types.ndarray(), alpha: ti.types.ndarray(),
+                      mat: ti.types.ndarray(), mp: ti.types.ndarray(), p: ti.types.ndarray(),
+                      cs: ti.types.ndarray()):
+    """p[i], cs[i] of the porous EOS (:func:`porous_pressure_soundspeed`) per particle."""
     for i in range(rho.shape[0]):
         pc = porous_pressure_soundspeed(rho[i], u[i], alpha[i], mat[i], mp)
         p[i] = pc[0]
         cs[i] = pc[1]
-
-
-def _table(material) -> np.ndarray:
-    from taisph import runtime
-    from taisph.materials.library import build_param_table
-
-    return build_param_table([material], dtype=runtime.current().np_real)
-
-
-def evaluate_crush_curve(p: np.ndarray | float, material) -> tuple[np.ndarray, np.ndarray]:
-    """(α(p), dα/dp) of a :class:`taisph.materials.Material`'s crush curve, with the kernel code."""
-    p_f = np.atleast_1d(np.asarray(p, dtype=np.float64)).ravel().copy()
-    alpha = np.zeros_like(p_f)
-    dadp = np.zeros_like(p_f)
-    _crush_curve_kernel(p_f, np.zeros(p_f.size, np.int32), _table(material), alpha, dadp)
-    return alpha.reshape(np.shape(p)), dadp.reshape(np.shape(p))
-
-
-def evaluate_porous_eos(rho, u, alpha, material) -> tuple[np.ndarray, np.ndarray]:
-    """(p, c) of the porous EOS (module docstring) at bulk density ρ, energy u, distension α."""
-    rho_b, u_b, a_b = np.broadcast_arrays(np.asarray(rho, float), np.asarray(u, float),
-                                          np.asarray(alpha, float))
-    shape = rho_b.shape
-    rho_f, u_f, a_f = (np.ascontiguousarray(x.ravel()) for x in (rho_b, u_b, a_b))
-    p = np.zeros_like(rho_f)
-    cs = np.zeros_like(rho_f)
-    _porous_eos_kernel(rho_f, u_f, a_f, np.zeros(rho_f.size, np.int32), _table(material), p, cs)
-    return p.reshape(shape), cs.reshape(shape)

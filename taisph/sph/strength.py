@@ -23,29 +23,47 @@ Pressure-dependent yield (rock):
 * Drucker–Prager:  Y = c + μ_i p, bounded by [0, Y_M]
 * Collins et al. (2004):  Y_i = c + μ_i p / (1 + μ_i p / (Y_M − c)),  Y_d = μ_d p (≤ Y_i),
   Y = (1 − D) Y_i + D Y_d
-and melt weakening Y ← Y (1 − u/u_melt) for u < u_melt, 0 above (a linear form of the thermal
-softening of Collins et al. 2004, eq. 14 without the exponent; u_melt = 0 switches it off).
+(one module per criterion in :mod:`taisph.sph.yield_models`) and melt weakening Y ← Y (1 − u/u_melt)
+for u < u_melt, 0 above (a linear form of the thermal softening of Collins et al. 2004, eq. 14 without
+the exponent; u_melt = 0 switches it off).
 """
 
 import taichi as ti
 
-from taisph.sph.hydro import _mat, _store_mat
-from taisph.sph.matparams import (
-    COHESION,
-    FRICTION_D,
-    FRICTION_I,
-    HAS_STRENGTH,
-    MELT_U,
-    POROUS,
-    SHEAR_MU,
-    YIELD_COLLINS,
-    YIELD_DRUCKER_PRAGER,
-    YIELD_M,
-    YIELD_MODEL,
-    YIELD_NONE,
-    YIELD_VON_MISES,
-    YIELD_Y,
-)
+from taisph.sph.pairs import matrix_at, store_matrix
+from taisph.sph.params import Block, Param
+from taisph.sph.porosity import POROUS
+from taisph.sph.yield_models import YIELD_BY_NAME, YIELD_MODELS
+
+
+def _check(v, ctx):
+    """A solid needs a condensed EOS and μ > 0; the yield model's own check (only for a solid)."""
+    if v["has_strength"]:
+        if not ctx.eos.condensed:
+            raise ctx.err("has_strength", True, f"a material with strength needs a condensed EOS, not {ctx.eos.name!r}")
+        if v.get("shear_modulus", 0.0) <= 0:
+            raise ctx.err("shear_modulus", v.get("shear_modulus"), "a material with strength needs > 0")
+    ctx.default("yield_model", "von_mises" if v["has_strength"] and v.get("yield_stress", 0.0) > 0 else "none",
+                "von Mises if a yield stress is given, else elastic")
+    ym = v["yield_model"]
+    if ym not in YIELD_BY_NAME:
+        raise ctx.err("yield_model", ym, f"one of {', '.join(YIELD_BY_NAME)}")
+    model = YIELD_BY_NAME[ym]
+    if v["has_strength"] and model.params is not None and model.params.check is not None:
+        model.params.check(v, ctx)
+
+
+PARAMS = Block("strength", first=18, check=_check, params=(
+    Param("HAS_STRENGTH", "has_strength", "1 for a solid (deviatoric stress evolved), 0 for a fluid", kind="bool",
+          default=False, fill=False, why="fluid (no deviatoric stress)"),
+    Param("SHEAR_MU", "shear_modulus", "shear modulus, Pa", nonneg=True, attr="mu"),
+    Param("YIELD_MODEL", "yield_model", "yield model (its id; none for a fluid)", kind="choice", default="none"),
+    Param("MELT_U", "melt_energy", "melt specific energy (strength -> 0 at u = MELT_U), J/kg; 0: no weakening",
+          nonneg=True),
+))
+HAS_STRENGTH, SHEAR_MU, YIELD_MODEL, MELT_U = PARAMS.columns
+YIELD_NONE = YIELD_BY_NAME["none"].id
+_YIELDING = tuple(m for m in YIELD_MODELS if m.yield_stress is not None)   # all but "none" (static loop)
 
 
 @ti.func
@@ -69,25 +87,14 @@ def j2(s, dim: ti.template()):
 
 @ti.func
 def yield_stress(p, u, d, mid, mp: ti.template()):
-    """Yield stress Y(p, D, u) of material ``mid`` (see module docstring)."""
+    """Yield stress Y(p, D, u) of material ``mid`` (see module docstring): the registered yield model's
+    (:mod:`taisph.sph.yield_models`, a static if-chain on ``YIELD_MODEL``), times the melt weakening; none
+    (1e300) for an elastic solid."""
     model = ti.cast(mp[mid, YIELD_MODEL] + 0.5, ti.i32)
     y = 1e300
-    if model == YIELD_VON_MISES:
-        y = mp[mid, YIELD_Y]
-    elif model == YIELD_DRUCKER_PRAGER:
-        y = ti.min(ti.max(mp[mid, COHESION] + mp[mid, FRICTION_I] * p, 0.0), mp[mid, YIELD_M])
-    elif model == YIELD_COLLINS:
-        c = mp[mid, COHESION]
-        mui = mp[mid, FRICTION_I]
-        ym = mp[mid, YIELD_M]
-        pp = ti.max(p, 0.0)
-        yi = c + mui * pp / (1.0 + mui * pp / (ym - c))
-        yd = ti.min(mp[mid, FRICTION_D] * pp, yi)
-        y = (1.0 - d) * yi + d * yd
-        if p < 0.0:
-            # tension: intact cohesion reduced linearly to zero at p = -c/μ_i, damaged material has none
-            yi_t = ti.max(c + mui * p, 0.0)
-            y = (1.0 - d) * yi_t
+    for k in ti.static(range(len(_YIELDING))):
+        if model == _YIELDING[k].id:
+            y = _YIELDING[k].yield_stress(p, u, d, mid, mp)
     um = mp[mid, MELT_U]
     if um > 0.0 and model != YIELD_NONE:
         y *= ti.max(1.0 - u / um, 0.0)
@@ -109,11 +116,11 @@ def stress_rate(S: ti.types.ndarray(), eps_dot: ti.types.ndarray(), rot: ti.type
             mu = mp[mid, SHEAR_MU]
             if mp[mid, POROUS] > 0.5:
                 mu /= ti.max(alpha_p[i], 1.0)
-            e = _mat(eps_dot, i, dim)
-            r = _mat(rot, i, dim)
-            s = _mat(S, i, dim)
+            e = matrix_at(eps_dot, i, dim)
+            r = matrix_at(rot, i, dim)
+            s = matrix_at(S, i, dim)
             out = 2.0 * mu * (e - ti.Matrix.identity(float, dim) * (e.trace() / 3.0)) + r @ s - s @ r
-        _store_mat(dS, i, out, dim)
+        store_matrix(dS, i, out, dim)
 
 
 @ti.kernel
@@ -124,7 +131,7 @@ def plastic_return(S: ti.types.ndarray(), p: ti.types.ndarray(), u: ti.types.nda
     for i in range(n):
         mid = mat[i]
         if mp[mid, HAS_STRENGTH] > 0.5:
-            s = _mat(S, i, dim)
+            s = matrix_at(S, i, dim)
             jj = j2(s, dim)
             y = yield_stress(p[i], u[i], damage[i], mid, mp)
             seq = ti.sqrt(3.0 * jj)
@@ -132,7 +139,7 @@ def plastic_return(S: ti.types.ndarray(), p: ti.types.ndarray(), u: ti.types.nda
                 f = 0.0
                 if seq > 0.0:
                     f = y / seq
-                _store_mat(S, i, f * s, dim)
+                store_matrix(S, i, f * s, dim)
                 mu = mp[mid, SHEAR_MU]
                 if mu > 0.0 and accumulate:
                     plastic_strain[i] += (seq - y) / (3.0 * mu)
