@@ -47,13 +47,22 @@ from pathlib import Path
 
 import h5py
 import numpy as np
+from pydantic import ValidationError
 
+from taisph.analysis.fragment_tables import read_fragment_tables
+from taisph.analysis.fragments import analyse_run, select_snapshot
 from taisph.config import Scenario, load_scenario
 from taisph.config.loader import read_toml, validate_scenario
 from taisph.config.pipeline import PipelineConfig
 from taisph.errors import ConfigError, RunDirError
 from taisph.io.atomic import atomic_path
+from taisph.io.conserved import ConservedLog
 from taisph.io.snapshots import list_snapshots, snapshot_index
+from taisph.nbody import handoff, run_nbody
+from taisph.nbody.report import report_text
+from taisph.nbody.system import PRESET_DIR, CollisionOrbit, available_presets, load_system
+from taisph.plot import plot_run
+from taisph.run import Runner
 
 STAGES = ("sph", "fragments", "nbody", "plots")
 STAMP = "pipeline.json"
@@ -77,8 +86,6 @@ class PipelineResult:
     @property
     def table_text(self) -> str:
         """The water-delivery table as plain text."""
-        from taisph.nbody.report import report_text
-
         return report_text(self.water_report)
 
 
@@ -157,8 +164,6 @@ def sph_finished(run_dir: Path, end_time: float) -> bool:
 def resolve_system_path(system: str, scenario_file: Path | None) -> str:
     """A preset name stays as it is; a relative file path is taken relative to the scenario's folder
     (unless it exists relative to the working directory)."""
-    from taisph.nbody.system import available_presets
-
     if system in available_presets() and not system.endswith(".toml"):
         return system
     p = Path(system)
@@ -171,50 +176,9 @@ def resolve_system_path(system: str, scenario_file: Path | None) -> str:
 
 def _system_fingerprint(system) -> dict:
     """Name, files and their hashes, seed: enough to tell whether the system changed."""
-    from taisph.nbody.system import PRESET_DIR
-
     files = [Path(system.source)] + [PRESET_DIR / f"{p}.toml" for p in system.presets]
     return {"name": system.name, "source": str(system.source), "seed": system.seed,
             "files": {str(f): _sha256(f) for f in files if f.is_file()}}
-
-
-# --------------------------------------------------------------------------------------------------
-# fragment tables back from their HDF5 file (the hand-off reads what the fragments stage wrote)
-
-
-def _group_table(g: h5py.Group, names: tuple[str, ...], is_water: np.ndarray, cls=None, **extra):
-    from taisph.analysis.fragments import GroupTable
-
-    cls = cls or GroupTable
-    return cls(mass=g["mass"][()], n_particles=g["n_particles"][()], x=g["x"][()], v=g["v"][()],
-               spin=g["spin"][()], material_mass=g["material_mass"][()], volume=g["volume"][()],
-               damage_mean=g["damage_mean"][()], material_names=names, material_is_water=is_water, **extra)
-
-
-def read_fragment_tables(path: Path | str, which: str = "aggregates"):
-    """The ``aggregates`` (or ``fragments``) of a ``fragments_NNNNN.h5`` file as a catalogue with its
-    ``totals`` and ``excluded`` rows, ready for :func:`taisph.nbody.handoff`."""
-    from taisph.analysis.aggregates import AggregateCatalogue
-    from taisph.analysis.fragments import FragmentCatalogue
-
-    if which not in ("aggregates", "fragments"):
-        raise ValueError(f"which must be 'aggregates' or 'fragments', got {which!r}")
-    path = Path(path)
-    try:
-        with h5py.File(path, "r") as f:
-            names = tuple(str(s.decode() if isinstance(s, bytes) else s) for s in f.attrs["material_names"])
-            is_water = np.asarray(f.attrs["material_is_water"], dtype=bool)
-            totals = _group_table(f["totals"], names, is_water)
-            excluded = _group_table(f["excluded"], names, is_water)
-            summary = json.loads(f.attrs["summary_json"])
-            cls = AggregateCatalogue if which == "aggregates" else FragmentCatalogue
-            extra = {"totals": totals, "excluded": excluded, "G": float(summary.get("G", 0.0))}
-            if which == "fragments":
-                extra["time"] = float(summary.get("time", 0.0))
-            table = _group_table(f[which], names, is_water, cls=cls, **extra)
-    except (OSError, KeyError) as exc:
-        raise RunDirError(f"fragment tables {path} cannot be read: {exc}") from exc
-    return table, summary
 
 
 # --------------------------------------------------------------------------------------------------
@@ -226,8 +190,6 @@ def default_collision_orbit(system, water_fraction: float):
     there is none, any body that is not a giant) whose water mass fraction is closest to
     ``water_fraction`` (the colliding pair's), the one closest to the star (smallest a) among equals.
     That body is replaced by the fragments. Raises ConfigError if the system has no candidate."""
-    from taisph.nbody.system import CollisionOrbit
-
     cands = [b for b in system.bodies if b.kind == "embryo"] or [b for b in system.bodies if b.kind != "giant"]
     if not cands:
         raise ConfigError(system.source, "collision", None,
@@ -238,10 +200,6 @@ def default_collision_orbit(system, water_fraction: float):
 
 
 def _collision_orbit(collision, pcfg_collision, system, water_fraction: float, source: str | None):
-    from pydantic import ValidationError
-
-    from taisph.nbody.system import CollisionOrbit
-
     chosen, where = None, ""
     if collision is not None:
         chosen, where = collision, "collision (argument)"
@@ -272,8 +230,6 @@ def _collision_orbit(collision, pcfg_collision, system, water_fraction: float, s
 
 def _stage_sph(scenario_path: Path, scenario: Scenario, overrides: list[str], run_dir: Path, redo: bool,
                progress: bool, arch: str | None, log) -> tuple[str, dict]:
-    from taisph.run import Runner
-
     end = scenario.simulation.end_time
     stored = run_dir / "scenario.toml"
     if not redo and stored.is_file():
@@ -319,8 +275,6 @@ def _stage_sph(scenario_path: Path, scenario: Scenario, overrides: list[str], ru
 
 
 def _sph_report(run_dir: Path, scenario: Scenario, extra: dict) -> dict:
-    from taisph.io.conserved import ConservedLog
-
     snaps = list_snapshots(run_dir)
     with h5py.File(snaps[-1], "r") as f:
         attrs = {k: f.attrs[k] for k in ("time", "step", "n_particles") if k in f.attrs}
@@ -341,8 +295,6 @@ def _sph_report(run_dir: Path, scenario: Scenario, extra: dict) -> dict:
 
 def _stage_fragments(run_dir: Path, pcfg: PipelineConfig, linking_length: float, exclude_damaged: bool,
                      redo: bool, log) -> tuple[str, Path, dict]:
-    from taisph.analysis.fragments import analyse_run, select_snapshot
-
     snap = select_snapshot(run_dir, pcfg.snapshot)
     tag = f"{snapshot_index(snap):05d}"
     out = run_dir / "fragments"
@@ -363,8 +315,6 @@ def _stage_fragments(run_dir: Path, pcfg: PipelineConfig, linking_length: float,
 
 def _stage_nbody(run_dir: Path, fragments_h5: Path, system, orbit, where: str, pcfg: PipelineConfig,
                  years: float, mass_cut: float, redo: bool, log, notes: list[str]) -> tuple[str, dict]:
-    from taisph.nbody import handoff, run_nbody
-
     out = run_dir / "nbody"
     table, _ = read_fragment_tables(fragments_h5, pcfg.handoff)
     inputs = {"fragments": fragments_h5.name, "fragments_sha256": _sha256(fragments_h5),
@@ -458,8 +408,6 @@ def run_pipeline(
     excl = bool(exclude_damaged if exclude_damaged is not None else pcfg.exclude_damaged)
     run_dir = Path(out_dir) if out_dir is not None else Path("runs") / cfg.simulation.name
 
-    from taisph.nbody.system import load_system
-
     system_name = str(system) if system is not None else resolve_system_path(pcfg.system, scenario_path)
     spec = load_system(system_name)
     if collision is not None or pcfg.collision is not None:
@@ -506,8 +454,6 @@ def run_pipeline(
 
     plot_files: list[Path] = []
     if plots:
-        from taisph.plot import plot_run
-
         t0 = time.perf_counter()
         plot_files = plot_run(run_dir)
         wall["plots"] = time.perf_counter() - t0

@@ -13,10 +13,12 @@ import importlib
 
 _EXPORTS = {
     "analyse_run": "fragments", "find_fragments": "fragments", "fragments_from_snapshot": "fragments",
-    "summary_text": "fragments", "summarise": "fragments", "write_tables": "fragments",
-    "FragmentCatalogue": "fragments", "FragmentResult": "fragments", "GroupTable": "fragments",
-    "group_properties": "fragments", "combine_groups": "fragments", "link_pairs": "fragments",
-    "find_aggregates": "aggregates", "AggregateCatalogue": "aggregates",
+    "summary_text": "fragments", "summarise": "fragments", "FragmentResult": "fragments",
+    "link_pairs": "fragments", "select_snapshot": "fragments",
+    "write_tables": "fragment_tables", "read_fragment_tables": "fragment_tables",
+    "FragmentCatalogue": "groups", "GroupTable": "groups", "AggregateCatalogue": "groups",
+    "group_properties": "groups", "combine_groups": "groups", "pad3": "groups",
+    "find_aggregates": "aggregates",
     "sod_exact": "exact", "riemann_star_state": "exact", "sedov_shock_radius": "exact", "sedov_profile": "exact",
 }
 

@@ -21,24 +21,9 @@ centre of mass.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-
 import numpy as np
 
-from taisph.analysis.fragments import FragmentCatalogue, GroupTable, combine_groups
-
-
-@dataclass
-class AggregateCatalogue(GroupTable):
-    """Bound aggregates (largest first). ``members[a]`` are the fragment indices of aggregate a,
-    ``fragment_aggregate[f]`` the aggregate of fragment f, ``n_fragments[a]`` how many fragments."""
-
-    members: list[np.ndarray] = field(default_factory=list)
-    fragment_aggregate: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
-    n_fragments: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
-    G: float = 0.0
-    totals: GroupTable | None = None
-    excluded: GroupTable | None = None
+from taisph.analysis.groups import AggregateCatalogue, FragmentCatalogue, GroupTable, combine_groups
 
 
 def bound_to(M: float, Q: np.ndarray, P: np.ndarray, m: np.ndarray, q: np.ndarray, p: np.ndarray,

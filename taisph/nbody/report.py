@@ -17,7 +17,7 @@ import io
 from rich.console import Console
 from rich.table import Table
 
-from taisph.nbody.simulate import NBodyResult, RunRecord
+from taisph.nbody.records import NBodyResult, RunRecord
 from taisph.nbody.units import AU, GM_SUN, M_SUN, T_UNIT, YR
 
 EARTH_OCEAN = 1.4e21  # kg

@@ -36,7 +36,6 @@ import csv
 import json
 import math
 import time
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -44,57 +43,12 @@ import rebound
 
 from taisph.io.atomic import atomic_path
 from taisph.nbody.handoff import BodyState, NBodySetup
+from taisph.nbody.records import NBodyResult, RunRecord
+from taisph.nbody.report import water_report
 from taisph.nbody.units import M_SUN, YR
 
 INTEGRATORS = ("ias15", "mercurius")
 COLLISION_SEARCHES = ("direct", "line")
-
-
-@dataclass
-class RunRecord:
-    """One N-body run (the resolved collision or the perfect-merging comparison)."""
-
-    label: str
-    t_end_yr: float
-    archive: Path | None
-    star_name: str
-    kinds: dict[str, str]
-    water_initial: float  # kg, bodies + debris at t = 0
-    water_debris: float  # kg, never integrated
-    samples: list[dict] = field(default_factory=list)
-    events: list[dict] = field(default_factory=list)
-    water: dict[str, float] = field(default_factory=dict)  # final, per surviving particle (incl. star)
-    water_ejected: float = 0.0
-    mass_ejected: float = 0.0  # kg
-    mass_accreted_by_star: float = 0.0  # kg
-    momentum_ejected: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])  # code units
-    totals_start: dict = field(default_factory=dict)  # mass (M_sun) and momentum (code) of the simulation
-    totals_end: dict = field(default_factory=dict)
-    wall_s: float = 0.0
-
-    @property
-    def water_star(self) -> float:
-        return self.water.get(self.star_name, 0.0)
-
-    @property
-    def water_on_bodies(self) -> float:
-        return sum(w for n, w in self.water.items() if n != self.star_name)
-
-    @property
-    def water_final_total(self) -> float:
-        return self.water_on_bodies + self.water_star + self.water_ejected + self.water_debris
-
-
-@dataclass
-class NBodyResult:
-    setup: NBodySetup
-    resolved: RunRecord
-    perfect: RunRecord | None
-    out_dir: Path
-    integrator: str
-    t_end_yr: float
-    hz: tuple[float, float]
-    report_path: Path | None = None
 
 
 class _Bookkeeper:
@@ -375,8 +329,6 @@ def run_nbody(
     / ``history_perfect.csv`` (sampled bodies: mass, elements, water) and ``report.json``
     (:func:`taisph.nbody.report.water_report` with ``hz``, default the system's).
     """
-    from taisph.nbody.report import water_report
-
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     kw = dict(integrator=integrator, collision=collision, n_samples=n_samples, dt_yr=dt_yr, r_max_au=r_max_au,
