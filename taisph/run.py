@@ -24,7 +24,9 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import h5py
 import numpy as np
+from rich.live import Live
 
 from taisph.config import Scenario, load_scenario, scenario_to_toml
 from taisph.config.loader import apply_overrides, read_toml, validate_scenario
@@ -37,8 +39,11 @@ from taisph.io import (
     write_snapshot,
     write_xdmf,
 )
+from taisph.io.atomic import atomic_path
 from taisph.io.conserved import DEFAULT_COLUMNS
 from taisph.io.snapshots import snapshot_path
+from taisph.setup.relax import relax_if_requested
+from taisph.simulation import Simulation
 
 COLUMNS = DEFAULT_COLUMNS   # time, step, n, mass, momentum, angular momentum, energies
 
@@ -80,8 +85,6 @@ class Runner:
 
     def __init__(self, scenario: Scenario, run_dir: Path, source: str | None = None,
                  checkpoint_wall: float = 600.0) -> None:
-        from taisph.simulation import Simulation
-
         self.scenario = scenario
         self.run_dir = Path(run_dir)
         self.source = source
@@ -121,8 +124,6 @@ class Runner:
         if scenario.relax is not None:
             # damped relaxation of a self-gravitating body before t = 0 (fresh runs only; a resumed run
             # continues from its checkpoint, which holds the relaxed state)
-            from taisph.setup.relax import relax_if_requested
-
             relax_if_requested(runner.sim)   # keeps its report as runner.sim.relax_report
         atomic_write_text(run_dir / "scenario.toml", scenario_to_toml(scenario))
         runner.log = ConservedLog(run_dir / "conserved.csv", COLUMNS)
@@ -275,9 +276,6 @@ class _DeferredStop:
 
 
 def _write_failed(path: Path, sim) -> None:
-    import h5py
-
-    from taisph.io.atomic import atomic_path
 
     with atomic_path(path) as tmp, h5py.File(tmp, "w") as f:
         for k, v in sim.state.to_numpy().items():
@@ -300,8 +298,6 @@ class _Progress:
 
     def __enter__(self):
         if self.enabled and self.tty:
-            from rich.live import Live
-
             self._live = Live(self._text(), refresh_per_second=4, transient=False)
             self._live.__enter__()
         return self

@@ -19,12 +19,17 @@ from pathlib import Path
 import numpy as np
 import taichi as ti
 
-from taisph import runtime
+from taisph import __version__, runtime
 from taisph.config import Scenario, load_scenario
-from taisph.errors import ConfigError, MaterialError, RunDirError, StateError
-from taisph.integrate import ops
+from taisph.errors import ConfigError, StateError
+from taisph.gravity import gravity_solver
+from taisph.gravity.point_masses import PointMasses, particle_point_mass_energy
+from taisph.integrate import make_integrator, ops
 from taisph.integrate.timestep import CRITERIA, timestep
-from taisph.materials.library import Material, build_param_table, load_material
+from taisph.io import restart
+from taisph.materials.library import Material, build_param_table
+from taisph.materials.scenario import scenario_materials
+from taisph.setup.scene import build_scene
 from taisph.sph import kernels, neighbors
 from taisph.sph.hydro import (
     density_gradients,
@@ -34,36 +39,14 @@ from taisph.sph.hydro import (
     pack_width,
     stress_and_artificial_stress,
 )
-from taisph.sph.processes import evolve_sml_rate, sml_from_density
+from taisph.sph.process import RateProcess
+from taisph.sph.smoothing_length import SmoothingLength
+from taisph.sph.solid_processes import solid_processes
 from taisph.sph.strength import plastic_return, stress_rate
-from taisph.state import EVOLVED, ParticleState
+from taisph.state import ParticleState
 
 _QUANTITY_NAMES = ("position x", "velocity v", "density rho", "internal energy u", "deviatoric stress S",
                    "smoothing length sml")
-
-
-def scenario_materials(cfg: Scenario, source: str | None = None) -> list[Material]:
-    """The materials of a scenario, in order of first use by its bodies (and their layers)."""
-    names: dict[str, str] = {}   # material name -> the key that first uses it
-    for i, b in enumerate(cfg.bodies):
-        uses = [(f"bodies.{i}.material", b.material)]
-        for il, layer in enumerate(b.layers or []):
-            uses += [(f"bodies.{i}.layers.{il}.{k}", layer.get(k)) for k in ("material", "mix_material")]
-        for key, m in uses:
-            if isinstance(m, str) and m not in names:
-                names[m] = key
-    out = []
-    for name, key in names.items():
-        override = cfg.materials.get(name)
-        params = dict(override.model_extra or {}) if override is not None else {}
-        lib = override.library if override is not None and override.library else name
-        try:
-            mat = load_material(lib, params, source=source)
-        except MaterialError as exc:
-            where = f"materials.{name}.library" if lib != name else key
-            raise ConfigError(source, where, lib, str(exc)) from None
-        out.append(mat.renamed(name) if lib != name else mat)
-    return out
 
 
 class Simulation:
@@ -81,8 +64,6 @@ class Simulation:
         table = build_param_table(self.materials, dtype=self.runtime.np_real)
         self.mp = ti.ndarray(self.runtime.real, shape=table.shape)
         self.mp.from_numpy(table)
-        from taisph.setup.scene import build_scene
-
         scene = build_scene(cfg, self.materials, source)
         self.body_names = scene.body_names
         self.n = len(scene.m)
@@ -107,8 +88,6 @@ class Simulation:
         self.pack = ti.ndarray(self.runtime.real, shape=(self.n, pack_width(self.dim)))
         self.gravity = self._make_gravity()
         self.point_masses = self._make_point_masses()
-        self.processes: list = []     # extra right-hand-side processes (damage, porosity): callables(sim)
-        self.post_stage: list = []    # extra post-stage operations: callables(sim, final: bool)
         self.t = 0.0
         self.step_count = 0
         self.dt_next: float | None = cfg.integrator.dt_initial
@@ -117,16 +96,21 @@ class Simulation:
         self.rhs_count = 0
         self.dt_limits = np.zeros(7)
         self._dt_buf = ti.ndarray(self.runtime.real, shape=(7,))
-        self._err_buf = ti.ndarray(self.runtime.real, shape=(5,))
+        self._dt_limiter: str | None = None   # a process's name when its own dt_limit set the step
         self._bad_buf = ti.ndarray(ti.i32, shape=(6,))
         self._perm_tmp: dict[tuple, ti.Ndarray] = {}
-        self._dsml_zeroed = False
         # the plastic return only runs when some material has a yield criterion
         self._any_yield = any(m.has_strength and m.yield_model != "none" for m in self.materials)
         self._have_rhs = False
-        from taisph.sph.solid_processes import attach
-
-        attach(self)  # fracture / porosity processes and their snapshot datasets, where the run needs them
+        self.integrator = make_integrator(cfg.integrator.scheme)
+        # the rate processes of this run, in the order their rates are evaluated (taisph.sph.process)
+        self.processes: list[RateProcess] = []
+        if cfg.sph.sml in ("density", "evolve"):
+            self.processes.append(SmoothingLength(cfg.sph.sml, cfg.sph.sml_factor, cfg.sph.sml_min, cfg.sph.sml_max))
+        self.processes += solid_processes(self)
+        if not any(rate == "dsml" for p in self.processes for _, rate in p.evolved):
+            ops.fill(self.state.dsml, 0.0)   # both buffers of dh/dt stay zero: nothing writes them
+            ops.fill(self.state.arrays["dsml_1"], 0.0)
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -142,8 +126,6 @@ class Simulation:
             return None
         if self.dim != 3:
             raise ConfigError(self.source, "gravity.enabled", True, "self-gravity needs simulation.dim = 3")
-        from taisph.gravity import gravity_solver
-
         kw = dict(G=g.G, softening=g.softening, eps=g.eps)
         if g.method == "tree":
             kw.update(theta=g.theta, quadrupole=g.quadrupole)
@@ -156,8 +138,6 @@ class Simulation:
         if self.dim != 3 or self.gravity is None:
             raise ConfigError(self.source, "point_masses", len(pms),
                               "point masses need simulation.dim = 3 and gravity.enabled = true")
-        from taisph.gravity.point_masses import PointMasses
-
         for k, p in enumerate(pms):
             for key in ("position", "velocity"):
                 val = getattr(p, key)
@@ -176,9 +156,8 @@ class Simulation:
         st = self.state
         n, d, kind = self.n, self.dim, self.kernel_id
         sph = cfg.sph
-        if sph.sml == "density":
-            sml_from_density(st.m, st.rho, st.sml, n, sph.sml_factor, sph.sml_min or 0.0,
-                             sph.sml_max or 1e300, d)
+        for process in self.processes:
+            process.prepare(self)
         if not self.grid.still_valid(st.x, st.sml, n):
             self.grid.build(st.x, st.sml, n)
         pack_kinematics(st.x, st.v, st.m, st.rho, st.sml, n, self.pack, d)
@@ -187,23 +166,15 @@ class Simulation:
         if sph.density == "summation":
             ops.copy(st.rho, st.rho_sum)
             ops.fill(st.drho, 0.0)
-        art = sph.artificial_stress
-        art_eps = art.epsilon if art.enabled else 0.0
-        stress_and_artificial_stress(st.rho, st.u, st.mat, st.S, st.damage, st.alpha_p, self.mp, n, art_eps,
-                                     st.p, st.cs, st.sigma, st.art_stress, d)
+        self._stress()
         stress_rate(st.S, st.eps_dot, st.rot, st.alpha_p, st.mat, self.mp, n, st.dS, d)
         vis = sph.viscosity
         pack_stress(st.rho, st.cs, st.dx0, st.sigma, st.art_stress, n, self.pack, kind, d)
-        forces(self.pack, self.grid.nbr, self.grid.nnb, n, vis.alpha, vis.beta, art_eps, art.n,
-               st.dvdt, st.du, st.max_mu, kind, d)
-        if sph.sml == "evolve":
-            evolve_sml_rate(st.sml, st.divv, n, st.dsml, d)
-        elif not self._dsml_zeroed:   # both buffers of dh/dt start at zero and are never written again
-            ops.fill(st.dsml, 0.0)
-            ops.fill(st.arrays["dsml_1"], 0.0)
-            self._dsml_zeroed = True
+        art = sph.artificial_stress
+        forces(self.pack, self.grid.nbr, self.grid.nnb, n, vis.alpha, vis.beta, art.epsilon if art.enabled else 0.0,
+               art.n, st.dvdt, st.du, st.max_mu, kind, d)
         for process in self.processes:
-            process(self)
+            process.rate(self)
         if self.gravity is not None:
             self._gravity()
             ops.add_scaled(st.dvdt, st.a_grav, 1.0)
@@ -218,13 +189,17 @@ class Simulation:
             self.point_masses.couple(st.x, st.m, self.n, self.scenario.gravity.G, st.a_grav, st.pot,
                                      self.runtime.real)
 
-    def refresh_derived(self) -> None:
-        """Recompute p, c and σ of the current state (after a step they belong to the last stage)."""
+    def _stress(self) -> None:
+        """p, c, the damaged stress σ and the artificial stress of the current state (one kernel)."""
         st = self.state
         art = self.scenario.sph.artificial_stress
         stress_and_artificial_stress(st.rho, st.u, st.mat, st.S, st.damage, st.alpha_p, self.mp, self.n,
                                      art.epsilon if art.enabled else 0.0, st.p, st.cs, st.sigma,
                                      st.art_stress, self.dim)
+
+    def refresh_derived(self) -> None:
+        """Recompute p, c and σ of the current state (after a step they belong to the last stage)."""
+        self._stress()
 
     # ------------------------------------------------------------------ time stepping
     def stable_dt(self) -> float:
@@ -236,60 +211,23 @@ class Simulation:
                  st.damage_root, st.ddamage_root, st.alpha_p, st.dalpha_p, st.mat, self.mp, self.n, ic.courant,
                  ic.force_factor, ic.rate_fraction, vis.alpha, vis.beta, self._dt_buf, self.dim)
         self.dt_limits = self._dt_buf.to_numpy()
+        self._dt_limiter = None
         dt = float(self.dt_limits.min())
+        for process in self.processes:   # limits of processes outside the fused kernel
+            own = process.dt_limit(self)
+            if own is not None and own < dt:
+                dt, self._dt_limiter = own, process.name
         if ic.dt_max:
             dt = min(dt, ic.dt_max)
         return dt
 
     @property
     def dt_limiter(self) -> str:
-        return CRITERIA[int(np.argmin(self.dt_limits))]
+        """The criterion that set the last stable step: a name of ``CRITERIA`` or a process's name."""
+        return self._dt_limiter or CRITERIA[int(np.argmin(self.dt_limits))]
 
-    def _combine(self, a: str, b: str, c: str, ca: float, cb: float, cc: float) -> None:
-        """For every evolved quantity y: y = ca·y<a> + cb·y<b> + cc·y<c>, one fused kernel.
-
-        The suffixes name the arrays: "" the quantity, "_0" its value at the start of the step, "rate" its
-        current rate, "rate_1" the first-stage rate."""
-        st = self.state.arrays
-
-        def pick(suffix: str) -> list:
-            if suffix.startswith("rate"):
-                tail = suffix[4:]
-                return [st[rate + tail] for _, rate in EVOLVED]
-            return [st[name + suffix] for name, _ in EVOLVED]
-
-        ops.combine_all(*pick(""), *pick(a), *pick(b), *pick(c), ca, cb, cc, self.n, self.dim)
-        pm = self.point_masses
-        if pm is not None:   # the same update of the point masses' x and v (rates v and acc), in numpy
-            def pm_get(suffix: str, which: str) -> np.ndarray:
-                if suffix.startswith("rate"):
-                    key = {"x": "v", "v": "acc"}[which]
-                    return pm.saved[key + "_1"] if suffix.endswith("_1") else getattr(pm, key)
-                return pm.saved[which + "_0"] if suffix == "_0" else getattr(pm, which)
-
-            for which in ("x", "v"):   # only the quantities themselves are combined (see _save_start)
-                setattr(pm, which, ca * pm_get(a, which) + cb * pm_get(b, which) + cc * pm_get(c, which))
-
-    def _save_start(self) -> None:
-        """y0 = y and k1 = k (the state and rates at the start of the step).
-
-        Done by swapping the arrays, not copying: the next stage writes every y from y0 and the next
-        right-hand side writes every k, before either is read."""
-        arrs = self.state.arrays
-        for name, rate in EVOLVED:
-            arrs[name], arrs[name + "_0"] = arrs[name + "_0"], arrs[name]
-            arrs[rate], arrs[rate + "_1"] = arrs[rate + "_1"], arrs[rate]
-        if self.processes:   # fracture may activate flaws in a trial stage: keep the counts to restore them
-            ops.copy(arrs["n_active_0"], arrs["n_active"])
-        pm = self.point_masses
-        if pm is not None:
-            pm.saved.update({"x_0": pm.x.copy(), "v_0": pm.v.copy(), "v_1": pm.v.copy(), "acc_1": pm.acc.copy()})
-
-    def _stage(self, dt: float) -> None:
-        """y = y0 + dt k1."""
-        self._combine("_0", "rate_1", "rate_1", 1.0, dt, 0.0)
-
-    def _post_stage(self, final: bool) -> None:
+    def post_stage(self, final: bool) -> None:
+        """After an integrator stage: plastic return, the h clamp, each process's post-stage update."""
         st = self.state
         sph = self.scenario.sph
         if self._any_yield:
@@ -297,8 +235,8 @@ class Simulation:
                            self.dim)
         if sph.sml_min or sph.sml_max:
             ops.clamp(st.sml, sph.sml_min or 0.0, sph.sml_max or 1e300)
-        for op in self.post_stage:
-            op(self, final)
+        for process in self.processes:
+            process.post_stage(self, final)
 
     def step(self, dt_limit: float | None = None) -> float:
         """Advance one (accepted) step, at most ``dt_limit`` long; returns the step taken."""
@@ -313,35 +251,7 @@ class Simulation:
             dt = min(dt, dt_limit)
         if not (dt > 0.0 and math.isfinite(dt)):
             raise StateError(f"time step {dt!r} at t = {self.t:.6g} (limited by {self.dt_limiter})")
-        self._save_start()
-        st = self.state
-        if ic.scheme == "predictor_corrector":
-            # midpoint predictor–corrector: y½ = y0 + dt/2 k1; y1 = y0 + dt k(y½)
-            self._stage(0.5 * dt)
-            self._post_stage(False)
-            self.rhs()
-            self._combine("_0", "rate", "rate", 1.0, dt, 0.0)
-            self._post_stage(True)
-            self.dt_next = None
-        else:
-            while True:
-                self._stage(dt)          # Euler predictor (first order)
-                self._post_stage(False)
-                self.rhs()
-                ops.error_norm(st.dxdt, st.dxdt_1, st.dvdt, st.dvdt_1, st.drho, st.drho_1, st.du, st.du_1,
-                               st.dS, st.dS_1, st.v_0, st.rho_0, st.u_0, st.S_0, st.sml_0, st.cs,
-                               st.damage_root_0, st.mat, self.mp, self.n, dt, self._err_buf, self.dim)
-                err = float(self._err_buf.to_numpy().max()) / ic.rtol
-                if err <= 1.0 or dt <= ic.dt_min:
-                    break
-                self.rejected += 1
-                dt = max(dt * max(0.2, 0.9 / math.sqrt(err)), ic.dt_min)
-                if self.processes:
-                    ops.copy(st.n_active, st.n_active_0)
-            self._combine("_0", "rate_1", "rate", 1.0, 0.5 * dt, 0.5 * dt)   # Heun corrector (2nd order)
-            self._post_stage(True)
-            grow = 2.0 if err < 1e-10 else min(2.0, max(0.2, 0.9 / math.sqrt(err)))
-            self.dt_next = dt * grow
+        dt, self.dt_next = self.integrator.step(self, dt)
         self._have_rhs = False
         self.t += dt
         self.step_count += 1
@@ -407,8 +317,8 @@ class Simulation:
             out["total_plastic_strain"] = st["plastic_strain"]
         if self.gravity is not None:
             out["a_grav"] = st["a_grav"]
-        for name, values in self.extra_output().items():
-            out[name] = values
+        for process in self.processes:
+            out.update(process.outputs(self))
         out = {k: np.ascontiguousarray(v[order]) for k, v in out.items()}
         if self.point_masses is not None:
             out["point_mass_x"] = self.point_masses.x.copy()
@@ -416,13 +326,7 @@ class Simulation:
             out["point_mass_m"] = self.point_masses.m.copy()
         return out
 
-    def extra_output(self) -> dict[str, np.ndarray]:
-        """Datasets added by optional processes (fracture, porosity); overridden by those processes."""
-        return {}
-
     def attrs(self) -> dict:
-        from taisph import __version__
-
         return {
             "time": self.t, "dim": self.dim, "step": self.step_count, "n_particles": self.n,
             "material_names": [m.name for m in self.materials],
@@ -459,8 +363,6 @@ class Simulation:
             pm = self.point_masses
             if pm is not None:
                 # pot holds self-gravity + point masses; the particle–point-mass part counts once, not half
-                from taisph.gravity.point_masses import particle_point_mass_energy
-
                 e_pp = particle_point_mass_energy(st.get("x"), m, pm, self.scenario.gravity.G)
                 e_grav += 0.5 * e_pp + pm.mutual_potential_energy(self.scenario.gravity.G)
                 mass += float(pm.m.sum())
@@ -473,49 +375,14 @@ class Simulation:
             "e_kin": e_kin, "e_int": e_int, "e_grav": e_grav, "e_total": e_kin + e_int + e_grav,
         }
 
-    # ------------------------------------------------------------------ checkpoint
+    # ------------------------------------------------------------------ checkpoint (taisph.io.restart)
     def checkpoint_arrays(self) -> dict[str, np.ndarray]:
-        """Everything needed to continue bit-exactly: the primary arrays in memory order."""
-        from taisph.state import PRIMARY
-
-        data = self.state.to_numpy(PRIMARY)
-        data["__flaws"] = self.state.flaws.to_numpy()
-        if self.point_masses is not None:
-            data["__pm_x"] = self.point_masses.x.copy()
-            data["__pm_v"] = self.point_masses.v.copy()
-        return data
+        """Everything needed to continue bit-exactly (:func:`taisph.io.restart.checkpoint_arrays`)."""
+        return restart.checkpoint_arrays(self)
 
     def checkpoint_meta(self) -> dict:
-        return {"t": self.t, "step": self.step_count, "dt_next": self.dt_next, "rejected": self.rejected,
-                "rhs_count": self.rhs_count, "eos_tables": self._eos_table_hashes()}
-
-    def _eos_table_hashes(self) -> dict[str, str]:
-        """sha256 of each tabulated material's table file (a resume must use the same tables)."""
-        from taisph.sph.eos_table import read_table
-
-        return {m.name: read_table(m.eos_table).sha256 for m in self.materials if m.eos == "tabulated"}
+        return restart.checkpoint_meta(self)
 
     def restore(self, arrays: dict[str, np.ndarray], meta: dict) -> None:
-        flaws = arrays.pop("__flaws", None)
-        if self.point_masses is not None and "__pm_x" in arrays:
-            self.point_masses.x = arrays.pop("__pm_x")
-            self.point_masses.v = arrays.pop("__pm_v")
-        before = meta.get("eos_tables", {})
-        now = self._eos_table_hashes()
-        for name, digest in before.items():
-            if now.get(name) != digest:
-                mat = next((m for m in self.materials if m.name == name), None)
-                where = mat.eos_table if mat is not None and mat.eos == "tabulated" else "(not tabulated now)"
-                raise RunDirError(f"material {name}: its EOS table {where} is not the one the run started "
-                                 f"with (sha256 {digest[:12]}... then, {str(now.get(name))[:12]}... now); "
-                                 "restore that table to resume")
-        self.state.from_numpy(arrays)
-        if flaws is not None:
-            self.state.set_flaws(flaws)
-        self.t = float(meta["t"])
-        self.step_count = int(meta["step"])
-        self.dt_next = meta["dt_next"]
-        self.rejected = int(meta.get("rejected", 0))
-        self.rhs_count = int(meta.get("rhs_count", 0))
-        self.grid.invalidate()
-        self._have_rhs = False
+        """Continue from a checkpoint of this scenario (:func:`taisph.io.restart.restore`)."""
+        restart.restore(self, arrays, meta)

@@ -9,7 +9,7 @@ import taichi as ti
 
 from taisph import runtime
 from taisph.errors import ConfigError, TaisphError
-from taisph.gravity.softening import SOFTENINGS
+from taisph.gravity.softening import KERNEL, SOFTENINGS
 
 
 def check_common(capacity: int, G: float, softening: str, eps: float) -> int:
@@ -73,8 +73,6 @@ def prepare_inputs(capacity: int, mode: int, x, m, h, n: int | None):
     """Resolve n and check x (n, 3), m (n,) and, for kernel softening, h (n,): (n, x, m, h).
 
     In Plummer mode h is not read; m stands in for it so that the kernels get an array of the right shape."""
-    from taisph.gravity.softening import KERNEL
-
     n = resolve_n(capacity, x, n)
     x = as_input(x, "x", n, 3)
     m = as_input(m, "m", n)

@@ -53,8 +53,9 @@ from typing import Any, Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, ValidationError, field_validator, model_validator
 
+from taisph.config.loader import read_toml
 from taisph.errors import ConfigError
-from taisph.nbody.units import M_SUN
+from taisph.nbody.units import AU, M_SUN
 
 PRESET_DIR = Path(__file__).with_name("presets")
 DEFAULT_HZ = (0.95, 1.37)  # au, the present Sun (Kasting, Whitmire & Reynolds 1993, conservative limits)
@@ -202,8 +203,6 @@ class DiskSpec(_Strict):
 
     def bodies(self, seed: int | None) -> list[dict[str, Any]]:
         """The disk's bodies as body dicts (reproducible for a given seed)."""
-        from taisph.nbody.units import AU
-
         rng = np.random.default_rng(seed)
         if self.spacing == "log":
             edges = np.geomspace(self.a_min, self.a_max, self.n + 1)
@@ -324,8 +323,6 @@ def _raise_validation(exc: ValidationError, file: str | None, prefix: str, data:
 
 def _read_toml(path: Path) -> dict:
     """A system file as a dict (the scenario loader's reader: missing file and bad TOML name the file)."""
-    from taisph.config.loader import read_toml
-
     return read_toml(path)
 
 

@@ -101,11 +101,8 @@ def relax(sim, damping: float = 0.05, max_steps: int = 2000, max_time: float | N
     """
     if not 0.0 < damping < 1.0:
         raise ValueError(f"damping must be in (0, 1), not {damping}")
-    from taisph.sph import solid_processes as sp
-
-    saved_processes, saved_post = sim.processes, sim.post_stage   # restored as they were, order included
-    sim.processes = [p for p in saved_processes if p is not sp.fracture_rhs]
-    sim.post_stage = [p for p in saved_post if p is not sp.fracture_post_stage]
+    saved_processes = sim.processes   # restored as they were, order included
+    sim.processes = [p for p in saved_processes if p.active_in_relaxation]   # fracture is frozen
     if len(sim.processes) < len(saved_processes):
         ops.fill(sim.state.ddamage_root, 0.0)
     t0 = sim.t
@@ -135,7 +132,7 @@ def relax(sim, damping: float = 0.05, max_steps: int = 2000, max_time: float | N
                 settled = True
                 break
     finally:
-        sim.processes, sim.post_stage = saved_processes, saved_post
+        sim.processes = saved_processes
     v_max, v_ref, e_kin, e_ref = settle_measures(sim)
     report = RelaxReport(settled=settled, steps=steps, time=sim.t - t0, v_max=v_max, v_ref=v_ref, e_kin=e_kin,
                          e_ref=e_ref, e_kin_start=e_kin_start, history=history)

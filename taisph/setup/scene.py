@@ -9,8 +9,12 @@ import numpy as np
 
 from taisph.config.schema import Scenario
 from taisph.errors import ConfigError
-from taisph.setup.bodies import build_body
+from taisph.setup.bodies import build_body, rotation_matrix
+from taisph.setup.flaws import Flaws, concat_flaws, draw_flaws
+from taisph.setup.impact import check_no_overlap, impact_geometry
+from taisph.setup.profiles import apply_profile
 from taisph.setup.shapes import make_shape
+from taisph.sph.kernels import evaluate_kernel
 
 
 @dataclass
@@ -77,8 +81,6 @@ def build_scene(cfg: Scenario, materials, source: str | None = None) -> Scene:
         except ConfigError as exc:
             raise _prefix(exc, key, source) from None
         if b.density_exponent is not None or b.hydrostatic:   # radial profile (taisph.setup.profiles)
-            from taisph.setup.profiles import apply_profile
-
             try:
                 apply_profile(body, shape, b, mat, cfg.gravity, b.sml_factor or cfg.sph.sml_factor, dim, key)
             except ConfigError as exc:
@@ -132,8 +134,6 @@ def _draw_flaws(cfg: Scenario, materials, names, bodies, source):
     material.  Bodies with ``flaws = false``, materials without strength or without k, m get none.  Returns
     the concatenated CSR flaws (global offsets), or None if no particle has flaws.
     """
-    from taisph.setup.flaws import Flaws, concat_flaws, draw_flaws
-
     sets = []
     any_flaws = False
     for ib, (b, body) in enumerate(zip(cfg.bodies, bodies, strict=True)):
@@ -194,9 +194,6 @@ def _apply_impact(cfg: Scenario, bodies, shapes, source) -> None:
     impact parameter b the angle θ = asin(b / (r_p + r_t)) is iterated with those radii.  Gravity (if
     enabled) puts the start on the two-body orbit that reaches contact with the asked speed and angle.
     """
-    from taisph.setup.bodies import rotation_matrix
-    from taisph.setup.impact import impact_geometry
-
     imp = cfg.impact
     dim = cfg.simulation.dim
     names = [b.name for b in cfg.bodies]
@@ -240,8 +237,6 @@ def _apply_impact(cfg: Scenario, bodies, shapes, source) -> None:
 
 def _check_overlap(bodies, names, source) -> None:
     """Bodies must not overlap at t = 0 (distance and kernel-occupancy test of setup.impact)."""
-    from taisph.setup.impact import check_no_overlap
-
     try:
         check_no_overlap(bodies, names=names)
     except ConfigError as exc:
@@ -251,8 +246,6 @@ def _check_overlap(bodies, names, source) -> None:
 
 def _deposit(x, m, h, u, dep, key, source, dim, kernel) -> None:
     """Add energy E to the particles around ``center``, weighted by the kernel: Σ m_i Δu_i = E."""
-    from taisph.sph.kernels import evaluate_kernel
-
     c = np.asarray(dep.center, dtype=float)
     r = np.sqrt(((x - c) ** 2).sum(1))
     radius = dep.radius if dep.radius is not None else 2.0 * h[np.argmin(r)]

@@ -1,0 +1,67 @@
+"""What a simulation's checkpoint holds, and how a simulation is restored from it.
+
+:func:`checkpoint_arrays` and :func:`checkpoint_meta` are the content :func:`taisph.io.checkpoint.write_checkpoint`
+stores (the file format lives there); :func:`restore` puts them back into a freshly built simulation of the
+same scenario, bit for bit:
+
+* arrays: every primary particle array (:data:`taisph.state.PRIMARY`) in memory order, each rate
+  process's own arrays (:meth:`taisph.sph.process.RateProcess.checkpoint_arrays`, e.g. the flaw
+  thresholds ``__flaws``), and the point masses' ``__pm_x``, ``__pm_v``;
+* meta: time, step, the proposed next step, rejected steps, right-hand-side count and the sha256 of every
+  tabulated EOS file (a resume with another table is refused).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from taisph.errors import RunDirError
+from taisph.sph.eos_table import read_table
+from taisph.state import PRIMARY
+
+
+def checkpoint_arrays(sim) -> dict[str, np.ndarray]:
+    """Everything needed to continue bit-exactly: the primary arrays in memory order, and the rest."""
+    data = sim.state.to_numpy(PRIMARY)
+    for process in sim.processes:
+        data.update(process.checkpoint_arrays(sim))
+    if sim.point_masses is not None:
+        data["__pm_x"] = sim.point_masses.x.copy()
+        data["__pm_v"] = sim.point_masses.v.copy()
+    return data
+
+
+def eos_table_hashes(materials) -> dict[str, str]:
+    """sha256 of each tabulated material's table file (a resume must use the same tables)."""
+    return {m.name: read_table(m.eos_table).sha256 for m in materials if m.eos == "tabulated"}
+
+
+def checkpoint_meta(sim) -> dict:
+    return {"t": sim.t, "step": sim.step_count, "dt_next": sim.dt_next, "rejected": sim.rejected,
+            "rhs_count": sim.rhs_count, "eos_tables": eos_table_hashes(sim.materials)}
+
+
+def restore(sim, arrays: dict[str, np.ndarray], meta: dict) -> None:
+    """Restore ``sim`` from :func:`checkpoint_arrays` / :func:`checkpoint_meta` (``arrays`` is consumed)."""
+    before = meta.get("eos_tables", {})
+    now = eos_table_hashes(sim.materials)
+    for name, digest in before.items():
+        if now.get(name) != digest:
+            mat = next((m for m in sim.materials if m.name == name), None)
+            where = mat.eos_table if mat is not None and mat.eos == "tabulated" else "(not tabulated now)"
+            raise RunDirError(f"material {name}: its EOS table {where} is not the one the run started "
+                             f"with (sha256 {digest[:12]}... then, {str(now.get(name))[:12]}... now); "
+                             "restore that table to resume")
+    for process in sim.processes:
+        process.restore(sim, arrays)
+    if sim.point_masses is not None and "__pm_x" in arrays:
+        sim.point_masses.x = arrays.pop("__pm_x")
+        sim.point_masses.v = arrays.pop("__pm_v")
+    sim.state.from_numpy(arrays)   # names it does not hold (e.g. another run's "__flaws") are skipped
+    sim.t = float(meta["t"])
+    sim.step_count = int(meta["step"])
+    sim.dt_next = meta["dt_next"]
+    sim.rejected = int(meta.get("rejected", 0))
+    sim.rhs_count = int(meta.get("rhs_count", 0))
+    sim.grid.invalidate()
+    sim._have_rhs = False
