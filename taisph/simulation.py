@@ -8,7 +8,11 @@ This is the Python API the CLI is a thin layer over::
     data = sim.arrays()          # numpy arrays, snapshot names
     print(sim.conserved())
 
-Run directories, snapshots, checkpoints and progress are handled by :class:`taisph.run.Runner`.
+A step is: the right-hand side (:meth:`Simulation.rhs`: neighbours, density, stress, forces, then each
+rate process's rate, :mod:`taisph.sph.process`), the stable step (:mod:`taisph.integrate.timestep` plus the
+processes' own limits), and the integrator named by ``integrator.scheme`` (:data:`taisph.integrate.INTEGRATORS`).
+Checkpoint content and restore are in :mod:`taisph.io.restart`; run directories, snapshots, checkpoints and
+progress are handled by :class:`taisph.run.Runner`.
 """
 
 from __future__ import annotations

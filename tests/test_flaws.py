@@ -127,8 +127,8 @@ def test_errors(k, m, key):
 def test_layered_body_draws_flaws_per_material() -> None:
     """A basalt core under an ice mantle: each layer's flaws follow its own material's Weibull law."""
     from taisph.config import validate_scenario
-    from taisph.setup.scene import build_scene
     from taisph.materials.scenario import scenario_materials
+    from taisph.setup.scene import build_scene
 
     data = {
         "simulation": {"dim": 3, "end_time": 1.0},
