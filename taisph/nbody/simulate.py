@@ -36,10 +36,12 @@ import csv
 import json
 import math
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
 import rebound
+from scipy.spatial import cKDTree
 
 from taisph.io.atomic import atomic_path
 from taisph.nbody.handoff import BodyState, NBodySetup
@@ -136,8 +138,6 @@ def _sample(sim: rebound.Simulation, book: _Bookkeeper) -> dict:
 def _overlapping_pairs(sim: rebound.Simulation, unbound_only: bool = False) -> set[frozenset[str]]:
     """Name pairs of particles (star excluded) whose spheres overlap now (and, if ``unbound_only``, whose
     relative speed exceeds the mutual escape speed, v^2 > 2 G (m1 + m2) / d)."""
-    from scipy.spatial import cKDTree
-
     ps = sim.particles
     if sim.N < 3:
         return set()
@@ -188,8 +188,6 @@ def load_archive(archive: Path | str, snapshot: int = -1) -> rebound.Simulation:
     """A snapshot of a run's Simulationarchive with the particles' names restored (from the
     ``.names.json`` written beside it); G = 1 units. Collision resolver and water ledger are not part of
     the archive: the water of every body at each sample is in ``history_*.csv``."""
-    import warnings
-
     archive = Path(archive)
     names = json.loads(_names_path(archive).read_text())
     with warnings.catch_warnings():
