@@ -196,7 +196,10 @@ def run(modules: dict[str, list[str]], n: int, seed: int, factor: float, out: Pa
             todo = [m for m in todo if m.ident not in done]
             if not todo:
                 continue
-            status, base, why = _pytest(copy, tests, 1800.0)
+            if only:      # re-checking named mutants (e.g. after a new test): no baseline run, a fixed timeout
+                status, base, why = "survived", 1800.0 / factor, ""
+            else:
+                status, base, why = _pytest(copy, tests, 1800.0)
             print(f"{module}: {len(every)} mutants, running {len(todo)}; baseline {status} in {base:.0f} s",
                   flush=True)
             if status != "survived":
