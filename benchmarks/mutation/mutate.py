@@ -67,7 +67,7 @@ class Mutant:
 
     @property
     def ident(self) -> str:
-        return f"{self.module}:{self.line}:{self.col}:{self.operator}"
+        return f"{self.module}:{self.line}:{self.col}-{self.end_line}:{self.end_col}:{self.operator}"
 
 
 def _seg(src: str, node: ast.AST) -> str:
@@ -200,8 +200,8 @@ def run(modules: dict[str, list[str]], n: int, seed: int, factor: float, out: Pa
                 status, base, why = "survived", 1800.0 / factor, ""
             else:
                 status, base, why = _pytest(copy, tests, 1800.0)
-            print(f"{module}: {len(every)} mutants, running {len(todo)}; baseline {status} in {base:.0f} s",
-                  flush=True)
+            print(f"{module}: {len(every)} mutants, running {len(todo)}"
+                  + ("" if only else f"; baseline {status} in {base:.0f} s"), flush=True)
             if status != "survived":
                 print(f"  baseline fails ({why}); module skipped", flush=True)
                 continue
