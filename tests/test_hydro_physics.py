@@ -122,3 +122,66 @@ def test_corrected_velocity_gradient_is_exact_for_a_linear_field(dim: int) -> No
     assert np.all(np.abs(st.get("eps_dot") - 0.5 * (a + a.T)) < 1e-10 * scale)
     assert np.all(np.abs(st.get("rot") - 0.5 * (a - a.T)) < 1e-10 * scale)
     assert np.all(np.abs(st.get("divv") - np.trace(a)) < 1e-10 * scale)
+
+
+def test_solid_forces_with_artificial_stress_are_the_pair_sum_formula() -> None:
+    """2D rubber with random deviatoric stress S, damage D, spacing Δp and ρ on both sides of ρ₀ (p of both
+    signs): σ_i = −p_i I + (1 − D_i) S_i (p ≥ 0) or −(1 − D_i) p_i I + (1 − D_i) S_i (p < 0); artificial stress
+    R_i = Q diag(−ε σ^a/ρ_i² for σ^a > 0) Qᵀ, f_ij = W_ij / W((Δp_i + Δp_j)/2, h_ij);
+    dv_i/dt = Σ_j m_j (σ_i/ρ_i² + σ_j/ρ_j² + (R_i + R_j) f_ij⁴ − Π_ij) ∇_i W_ij and
+    du_i/dt = Σ_j m_j [−v_ij·(σ_i/ρ_i²)∇_i W_ij + ½ Π_ij v_ij·∇_i W_ij − ½ v_ij·((R_i + R_j) f_ij⁴)∇_i W_ij]."""
+    dim, art_eps = 2, 0.3
+    data = {
+        "simulation": {"dim": dim, "end_time": 1.0, "seed": 11},
+        "sph": {"viscosity": {"alpha": ALPHA, "beta": BETA},
+                "artificial_stress": {"enabled": True, "epsilon": art_eps, "n": 4.0}},
+        "bodies": [{"material": "rubber", "shape": {"type": "box", "size": [1.0, 1.0]}, "spacing": 0.2}],
+    }
+    sim = Simulation(validate_scenario(data))
+    n = sim.n
+    rng = np.random.default_rng(77)
+    side = 0.1 * n ** 0.5
+    x = rng.uniform(0.0, side, (n, dim))
+    v = 0.1 * rng.normal(size=(n, dim))
+    m = rng.uniform(0.5, 2.0, n) * 0.01
+    rho = rng.uniform(0.9, 1.1, n)
+    h = rng.uniform(0.1, 0.25, n)
+    dx0 = rng.uniform(0.05, 0.15, n)
+    dmg = rng.uniform(0.0, 0.5, n)
+    S = 0.05 * rng.normal(size=(n, dim, dim))
+    S = 0.5 * (S + S.transpose(0, 2, 1))
+    S -= np.trace(S, axis1=1, axis2=2)[:, None, None] / dim * np.eye(dim)
+    for key, val in (("x", x), ("v", v), ("m", m), ("rho", rho), ("sml", h), ("dx0", dx0), ("damage", dmg),
+                     ("S", S)):
+        sim.state.set(key, val)
+    sim.rhs()
+    st = sim.state
+    p, c = st.get("p"), st.get("cs")
+    assert np.any(p > 0.0) and np.any(p < 0.0)
+
+    eye = np.eye(dim)
+    sig = np.where((p < 0.0)[:, None, None], -(1.0 - dmg)[:, None, None] * p[:, None, None] * eye,
+                   -p[:, None, None] * eye) + (1.0 - dmg)[:, None, None] * S
+    lam, vec = np.linalg.eigh(sig)
+    ra = np.einsum("nab,nb,ncb->nac", vec, np.where(lam > 0.0, -art_eps * lam / rho[:, None] ** 2, 0.0), vec)
+    assert np.count_nonzero(np.abs(ra).sum((1, 2))) > n // 4        # artificial stress acts on many particles
+    i, j, xij, r, hij, w, gw = _pairs(x, h, dim)
+    wdp, _ = evaluate_kernel("cubic_spline", dim, 0.5 * (dx0[i] + dx0[j]), hij)
+    fn = (w / wdp) ** 4
+    q = (ra[i] + ra[j]) * fn[:, None, None]
+    vij = v[i] - v[j]
+    vr = (vij * xij).sum(1)
+    mu = np.where(vr < 0.0, hij * vr / (r * r + 0.01 * hij * hij), 0.0)
+    pi_ij = (-ALPHA * 0.5 * (c[i] + c[j]) * mu + BETA * mu * mu) / (0.5 * (rho[i] + rho[j]))
+    si = sig / rho[:, None, None] ** 2
+    a_pair = si[i] + si[j] + q
+    acc = _sum(i, m[j][:, None] * (np.einsum("nab,nb->na", a_pair, gw) - pi_ij[:, None] * gw), n)
+    du = _sum(i, m[j] * (-(vij * np.einsum("nab,nb->na", si[i], gw)).sum(1) + 0.5 * pi_ij * (vij * gw).sum(1)
+                         - 0.5 * (vij * np.einsum("nab,nb->na", q, gw)).sum(1)), n)
+    ascale = _sum(i, m[j][:, None] * (np.einsum("nab,nb->na", np.abs(a_pair), np.abs(gw))
+                                      + np.abs(pi_ij)[:, None] * np.abs(gw)), n)
+    escale = _sum(i, m[j] * (np.abs(vij) * np.einsum("nab,nb->na", np.abs(si[i]) + np.abs(q), np.abs(gw))).sum(1)
+                  + m[j] * np.abs(pi_ij * (vij * gw).sum(1)), n)
+    assert np.all(np.abs(st.get("art_stress") - ra) <= 1e-12 * np.abs(sig).max() / rho.min() ** 2)
+    assert np.all(np.abs(st.get("dvdt") - acc) <= 1e-12 * ascale)
+    assert np.all(np.abs(st.get("du") - du) <= 1e-12 * escale)
