@@ -9,6 +9,7 @@ Written for the density-limit mutant f ρ/|ρ̇| -> f/(ρ |ρ̇|) that no test s
 """
 
 import numpy as np
+import pytest
 
 from taisph.integrate.timestep import timestep
 from taisph.materials import build_param_table, load_material
@@ -53,3 +54,7 @@ def test_every_time_step_limit_is_its_formula() -> None:
         min(np.min(frac / ddroot[grow]), np.min(frac * (alpha_p - 1.0 + 0.01) / np.abs(dalpha_p))),
     ]
     np.testing.assert_allclose(out, want, rtol=1e-12, atol=0.0)
+    # without damage growth the last limit is the distension one alone
+    timestep(sml, cs, max_mu, dvdt, rho, drho, u, du, S, dS, dsml, droot, -np.abs(ddroot), alpha_p, dalpha_p,
+             np.zeros(n, np.int32), mp, n, courant, force, frac, alpha, beta, out, dim)
+    assert out[6] == pytest.approx(np.min(frac * (alpha_p - 1.0 + 0.01) / np.abs(dalpha_p)), rel=1e-12)
