@@ -247,6 +247,9 @@ def main() -> None:
     ap.add_argument("--report", action="store_true", help="summarise --out as a markdown table")
     a = ap.parse_args()
     modules = {k: v for k, v in cfg["modules"].items() if not a.module or k in a.module}
+    for k in [k for k in modules if not (ROOT / k).is_file()]:
+        print(f"config.toml: module {k} does not exist (moved?); skipped", file=sys.stderr)
+        del modules[k]
     if a.only:
         modules = {k: v for k, v in modules.items() if any(o.startswith(k + ":") for o in a.only)}
     if a.list:
