@@ -10,7 +10,7 @@ one of them survived the EOS tests; benchmarks/mutation/results.md).
 import numpy as np
 
 from taisph.materials import load_material
-from taisph.sph.eos import evaluate_eos
+from taisph.materials.evaluate import evaluate_eos
 
 
 def test_expanded_hot_tillotson_has_the_ideal_gas_sound_speed() -> None:
