@@ -1,0 +1,10 @@
+"""The execution layer: Dask for batches of independent runs (the only package that imports dask).
+
+:class:`Engine` (embedded ``LocalCluster`` or a running scheduler), the generic task
+:func:`run_scenario`, and the SPH collision outcome :func:`resolve_sph` of the N-body collision loop.
+"""
+
+from taisph.parallel.engine import Engine, SchedulerError, TaichiRuntime
+from taisph.parallel.tasks import run_scenario
+
+__all__ = ["Engine", "SchedulerError", "TaichiRuntime", "run_scenario"]

@@ -1,0 +1,220 @@
+"""The execution engine: Dask (``dask.distributed``) for every batch of independent runs.
+
+    from taisph.parallel import Engine
+    with Engine(workers=2, threads_per_worker=1) as engine:        # embedded LocalCluster
+        fut = engine.submit(run_scenario, "a.toml", "runs/a", [], key="run-a")
+        done = engine.wait_any([fut])
+        summary = fut.result()
+    with Engine(scheduler="tcp://headnode:8786") as engine:        # a running scheduler (e.g. on Slurm)
+        ...
+
+Embedded default: a ``LocalCluster`` of ``workers`` processes (``processes=True``), each with one Dask
+thread, so one task runs at a time per process and Taichi owns the process: each worker process calls
+:func:`taisph.runtime.init` exactly once, at start-up, with ``arch``, ``precision`` and
+``threads = threads_per_worker`` Taichi CPU threads (:class:`TaichiRuntime`, a Dask ``WorkerPlugin``;
+the same plugin is registered on the workers of an external scheduler, and on workers that join later).
+Scheduler and dashboard listen on 127.0.0.1 only, unless ``host``/``dashboard_address`` say otherwise.
+
+Tasks exchange only paths and plain dicts: Taichi fields, kernels and simulations do not pickle, and
+each process has its own Taichi runtime.
+
+Faults.  ``retries`` counts two kinds of failure of a task:
+
+* an exception raised by the task: Dask's ``submit(..., retries=n)`` runs it again, up to n times;
+* the loss of the worker running it (killed, out of memory, node gone): the scheduler runs the task
+  again on another worker, up to ``distributed.scheduler.allowed-failures`` times.  The embedded cluster
+  sets that to ``retries``; an external scheduler keeps its own setting (Dask's default is 3).
+
+A task that writes a run directory with checkpoints (:func:`taisph.parallel.tasks.run_scenario`)
+continues from its last checkpoint when it is run again, so a retry costs at most one output interval.
+
+Errors.  A scheduler address that does not answer within ``connect_timeout`` seconds raises
+:class:`SchedulerError` (a :class:`taisph.errors.ConfigError`: one line, exit 2 in the CLI).
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import logging
+import os
+from collections.abc import Callable, Iterable
+
+import dask
+from distributed import Client, LocalCluster, wait
+from distributed.diagnostics.plugin import WorkerPlugin
+
+from taisph import runtime
+from taisph.errors import ConfigError
+
+
+class SchedulerError(ConfigError):
+    """No Dask scheduler answers at the given address (or the address is malformed)."""
+
+
+class TaichiRuntime(WorkerPlugin):
+    """Initialises Taichi once in every worker process (:func:`taisph.runtime.init`).
+
+    ``setup`` runs when the plugin is registered on a running worker and when a new worker (or a worker
+    restarted by its nanny after a crash) joins, once per process; :func:`taisph.runtime.init` is a no-op
+    on a second call with the same settings.
+    """
+
+    name = "taisph-taichi-runtime"
+
+    def __init__(self, arch: str = "cpu", precision: str = "f64", threads: int | None = 1) -> None:
+        self.arch, self.precision, self.threads = arch, precision, threads
+
+    def setup(self, worker) -> None:
+        runtime.init(arch=self.arch, precision=self.precision, threads=self.threads)
+
+
+def _check_positive_int(value, key: str) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+        raise ConfigError(None, key, value, "must be an integer >= 1")
+    return value
+
+
+class Engine:
+    """A Dask client on an embedded ``LocalCluster`` (default) or on a running scheduler.
+
+    Parameters
+    ----------
+    workers: worker processes of the embedded cluster (ignored with ``scheduler``).
+    threads_per_worker: Taichi CPU threads of each worker process (each worker runs one task at a time).
+    scheduler: address of a running Dask scheduler (``tcp://host:8786``); None starts the embedded cluster.
+    arch, precision: the Taichi backend and float precision of every worker (:func:`taisph.runtime.init`).
+    dashboard: serve the Dask dashboard (needs ``bokeh``: ``pip install "taisph[dashboard]"``).
+    retries: re-runs of a task after an exception or the loss of its worker (module docstring).
+    host, dashboard_address: where the embedded scheduler and dashboard listen (default localhost only).
+    connect_timeout: seconds to wait for an external scheduler.
+    """
+
+    def __init__(self, workers: int = 2, threads_per_worker: int = 1, scheduler: str | None = None,
+                 arch: str = "cpu", dashboard: bool = True, retries: int = 2, *, precision: str = "f64",
+                 host: str = "127.0.0.1", dashboard_address: str = "127.0.0.1:8787",
+                 connect_timeout: float = 10.0) -> None:
+        self.workers = _check_positive_int(workers, "workers")
+        self.threads_per_worker = _check_positive_int(threads_per_worker, "threads_per_worker")
+        if isinstance(retries, bool) or not isinstance(retries, int) or retries < 0:
+            raise ConfigError(None, "retries", retries, "must be an integer >= 0")
+        if arch not in runtime.ARCHS:
+            raise ConfigError(None, "arch", arch, f"must be one of {', '.join(runtime.ARCHS)}")
+        if precision not in runtime.PRECISIONS:
+            raise ConfigError(None, "precision", precision, f"must be one of {', '.join(runtime.PRECISIONS)}")
+        self.scheduler = scheduler
+        self.arch, self.precision = arch, precision
+        self.dashboard = bool(dashboard)
+        self.retries = retries
+        self.host, self.dashboard_address = host, dashboard_address
+        self.connect_timeout = float(connect_timeout)
+        self.cluster: LocalCluster | None = None
+        self.client: Client | None = None
+        self.notes: list[str] = []
+
+    # ------------------------------------------------------------------ life cycle
+    def start(self) -> Engine:
+        if self.client is not None:
+            return self
+        if self.scheduler is None:
+            self._start_local()
+        else:
+            self._connect(self.scheduler)
+        self.client.register_plugin(TaichiRuntime(self.arch, self.precision, self.threads_per_worker),
+                                    name=TaichiRuntime.name)
+        return self
+
+    def _start_local(self) -> None:
+        serve = self.dashboard and importlib.util.find_spec("bokeh") is not None
+        if self.dashboard and not serve:
+            self.notes.append('no Dask dashboard: it needs bokeh (pip install "taisph[dashboard]")')
+        with dask.config.set({"distributed.scheduler.allowed-failures": self.retries}):
+            self.cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1, processes=True,
+                                        host=self.host, dashboard_address=self.dashboard_address if serve
+                                        else None, silence_logs=logging.ERROR)
+            self.client = Client(self.cluster)
+
+    def _connect(self, address: str) -> None:
+        if not isinstance(address, str) or not address.strip():
+            raise SchedulerError(None, "scheduler", address, "must be an address such as tcp://host:8786")
+        try:
+            self.client = Client(address, timeout=self.connect_timeout)
+        except (OSError, TimeoutError, ValueError) as exc:
+            reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+            raise SchedulerError(None, "scheduler", address,
+                                 f"no Dask scheduler answers there within {self.connect_timeout:g} s "
+                                 f"({reason})") from None
+
+    def close(self) -> None:
+        if self.client is not None:
+            self.client.close()
+            self.client = None
+        if self.cluster is not None:
+            self.cluster.close()
+            self.cluster = None
+
+    def __enter__(self) -> Engine:
+        try:
+            return self.start()
+        except BaseException:
+            self.close()
+            raise
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    # ------------------------------------------------------------------ work
+    def _require(self) -> Client:
+        if self.client is None:
+            raise RuntimeError("the Engine is not started: use 'with Engine(...) as engine' or engine.start()")
+        return self.client
+
+    @property
+    def dashboard_link(self) -> str | None:
+        """The URL of the Dask dashboard, or None where none is served."""
+        if self.client is None:
+            return None
+        if self.cluster is not None and not (self.dashboard and importlib.util.find_spec("bokeh")):
+            return None
+        try:
+            return self.client.dashboard_link
+        except Exception:   # noqa: BLE001 - a scheduler without an HTTP server has no link
+            return None
+
+    @property
+    def n_workers(self) -> int:
+        """Workers connected now."""
+        return len(self._require().scheduler_info().get("workers", {}))
+
+    def submit(self, fn: Callable, *args, key: str | None = None, **kwargs):
+        """Run ``fn(*args, **kwargs)`` as one task; returns its Dask Future.
+
+        ``key`` names the task (one key, one result: a second submit with a key that is still held
+        returns the same future).  Tasks are impure (``pure=False``): without a key every call runs.
+        """
+        client = self._require()
+        return client.submit(fn, *args, key=key, pure=False, retries=self.retries, **kwargs)
+
+    def wait_any(self, futures: Iterable, timeout: float | None = None) -> set:
+        """The futures of ``futures`` that are finished (done, erred or cancelled).
+
+        Blocks until at least one is finished, or ``timeout`` seconds (``timeout=0``: does not block);
+        returns an empty set if none finished in time.
+        """
+        futures = list(futures)
+        if not futures:
+            return set()
+        finished = {f for f in futures if f.done()}
+        if finished or timeout == 0:
+            return finished
+        try:
+            done, _ = wait(futures, timeout=timeout, return_when="FIRST_COMPLETED")
+        except TimeoutError:
+            return set()
+        return set(done)
+
+    def worker_pids(self) -> dict[str, int]:
+        """Process id of every worker (address -> pid): for diagnostics and fault tests."""
+        return self._require().run(os.getpid)
+
+
+__all__ = ["Engine", "SchedulerError", "TaichiRuntime"]
