@@ -5,6 +5,8 @@
 """
 
 from taisph.parallel.engine import Engine, SchedulerError, TaichiRuntime
+from taisph.parallel.sph_collision import collision_scenario, resolve_sph, scenario_hash
 from taisph.parallel.tasks import run_scenario
 
-__all__ = ["Engine", "SchedulerError", "TaichiRuntime", "run_scenario"]
+__all__ = ["Engine", "SchedulerError", "TaichiRuntime", "collision_scenario", "resolve_sph", "run_scenario",
+           "scenario_hash"]
