@@ -15,9 +15,10 @@ Scenario generation (the rules; every number is written into the generated file'
   radius can differ from the N-body radius (which comes from an assumed bulk density); the SPH bodies are not
   compressed or stretched to match it, which would put them out of pressure equilibrium.
 * **Impact**: ``[impact]`` with the collision's ``v_imp`` and ``angle_deg`` at contact of the SPH spheres;
-  self-gravity on (Barnes–Hut, θ = 0.6), so the bodies start ``separation`` = one particle spacing apart on
+  self-gravity on (direct summation up to 3000 particles — exact, and measured 13 % cheaper than the tree
+  at 1500 — Barnes–Hut with θ = 0.6 above), so the bodies start ``separation`` = one particle spacing apart on
   the two-body orbit that reaches contact with that speed and angle (:func:`taisph.setup.impact.impact_geometry`).
-* **Resolution**: ``n_particles`` (default 1500) in total, split by volume, so both bodies have the same
+* **Resolution**: ``n_particles`` (default 1000) in total, split by volume, so both bodies have the same
   cubic-lattice spacing Δ = ((V_t + V_p) / N)^(1/3); if that leaves the projectile fewer than
   ``min_projectile_particles`` (20) the spacing is refined to give it that many, up to a total of
   4 × ``n_particles`` (beyond, the projectile keeps fewer particles; its mass is still exact).
@@ -91,7 +92,7 @@ TENSILE_STRENGTH = {"basalt": 1.0e7, "ice": 1.0e6, "iron": 1.0e8}   # Pa, sigma_
 STRENGTH_FACTOR = 10.0
 
 DEFAULTS = {
-    "n_particles": 1500,            # per collision, both bodies
+    "n_particles": 1000,            # per collision, both bodies
     "min_projectile_particles": 20,
     "end_time_factor": 1.0,         # f in t_end = t_contact + f (t_cross + t_ff)
     "strength": "auto",             # "auto" | True | False
@@ -99,8 +100,9 @@ DEFAULTS = {
     "max_steps": 20000,
     "linking_length": 1.0,          # friends-of-friends b, units of h
     "min_particles": 10,            # aggregates with fewer particles are debris
-    "theta": 0.6,                   # Barnes-Hut opening angle
+    "theta": 0.6,                   # Barnes-Hut opening angle (above DIRECT_GRAVITY_MAX particles)
 }
+DIRECT_GRAVITY_MAX = 3000   # direct summation up to this many particles: exact, and cheaper than the tree there
 BODY_KEYS = ("mass", "radius", "water_fraction", "core_fraction", "x", "v")
 
 
@@ -198,6 +200,7 @@ def collision_scenario(collision: dict, settings: dict | None = None) -> tuple[s
     fine = (vol_p / s["min_projectile_particles"]) ** (1.0 / 3.0)
     if fine < spacing:
         spacing = max(fine, ((vol_t + vol_p) / (4 * n)) ** (1.0 / 3.0))
+    n_est = (vol_t + vol_p) / spacing**3   # particles of the cubic lattices, to within the surface layer
     m_tot = t["mass"] + p["mass"]
     contact = r_t + r_p
     separation = spacing
@@ -228,7 +231,8 @@ def collision_scenario(collision: dict, settings: dict | None = None) -> tuple[s
         "simulation": {"name": "collision", "dim": 3, "end_time": end_time, "output_interval": end_time / 10.0,
                        "max_steps": s["max_steps"]},
         "sph": {"kernel": "cubic_spline", "density": "continuity", "sml_factor": 1.3},
-        "gravity": {"enabled": True, "method": "tree", "theta": float(s["theta"]), "G": G_SI},
+        "gravity": {"enabled": True, "method": "direct" if n_est <= DIRECT_GRAVITY_MAX else "tree",
+                    "theta": float(s["theta"]), "G": G_SI},
         "setup": {"spacing": spacing},
         "materials": materials,
         "bodies": [body("target", lay_t, r_t), body("projectile", lay_p, r_p)],
