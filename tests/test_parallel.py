@@ -159,7 +159,11 @@ def test_bad_engine_arguments(kw):
         Engine(**kw)
 
 
-def test_other_scenario_in_run_dir_is_refused(tmp_path):
-    run_scenario(_tiny(tmp_path, 0.0), tmp_path / "run", ["simulation.end_time=0.5"])
+def test_run_dir_of_another_scenario_is_refused_and_a_longer_end_time_resumes(tmp_path):
+    first = run_scenario(_tiny(tmp_path, 0.0), tmp_path / "run", ["simulation.end_time=0.5"])
+    assert first["state"] == "ran" and first["t_end"] == pytest.approx(0.5)
     with pytest.raises(RunDirError, match="another scenario"):
         run_scenario(_tiny(tmp_path, 30.0), tmp_path / "run", ["simulation.end_time=0.5"])
+    longer = run_scenario(_tiny(tmp_path, 0.0), tmp_path / "run", ["simulation.end_time=1.0"])
+    assert longer["state"] == "resumed" and longer["t_end"] == pytest.approx(1.0)
+    assert longer["steps"] > first["steps"]

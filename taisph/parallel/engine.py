@@ -141,8 +141,8 @@ class Engine:
         except (OSError, TimeoutError, ValueError) as exc:
             reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
             raise SchedulerError(None, "scheduler", address,
-                                 f"no Dask scheduler answers there within {self.connect_timeout:g} s "
-                                 f"({reason})") from None
+                                 f"cannot reach a Dask scheduler there (timeout {self.connect_timeout:g} s: "
+                                 f"{reason})") from None
 
     def close(self) -> None:
         if self.client is not None:
