@@ -167,3 +167,20 @@ def test_strength_rule_and_bad_settings():
     c["projectile"]["core_fraction"] = 0.2
     with pytest.raises(ConfigError, match="projectile.water_fraction"):
         collision_scenario(c, {})
+
+
+def test_small_bodies_get_strength_and_flaws(tmp_path):
+    """10 km rocky bodies: P_c ~ 0.1 MPa << 10 x 10 MPa, so strength, fracture and Weibull flaws are on."""
+    c = _collision(30.0)
+    for key, r in (("target", 10e3), ("projectile", 5e3)):
+        c[key].update(mass=2700.0 * 4.0 / 3.0 * math.pi * r**3, water_fraction=0.0, core_fraction=0.0)
+    text, der = collision_scenario(c, {"n_particles": 300})
+    assert der["strength"]
+    path = tmp_path / "s.toml"
+    path.write_text(text)
+    cfg = load_scenario(path)
+    mats = scenario_materials(cfg, str(path))
+    assert [m.name for m in mats] == ["basalt"] and mats[0].has_strength
+    scene = build_scene(cfg, mats, str(path))
+    assert scene.flaw_thresholds is not None and (scene.extra["n_flaws"] > 0).all()
+    assert scene.m.sum() == pytest.approx(c["target"]["mass"] + c["projectile"]["mass"], rel=1e-12)

@@ -17,7 +17,9 @@ Scenario generation (the rules; every number is written into the generated file'
 * **Impact**: ``[impact]`` with the collision's ``v_imp`` and ``angle_deg`` at contact of the SPH spheres;
   self-gravity on (direct summation up to 3000 particles — exact, and measured 13 % cheaper than the tree
   at 1500 — Barnes–Hut with θ = 0.6 above), so the bodies start ``separation`` = one particle spacing apart on
-  the two-body orbit that reaches contact with that speed and angle (:func:`taisph.setup.impact.impact_geometry`).
+  the two-body orbit that reaches contact with that speed and angle (:func:`taisph.setup.impact.impact_geometry`;
+  a pair too slow to have been one spacing apart on that orbit, v_imp² < 2GM (1/(R_t + R_p) − 1/(R_t + R_p + Δ)),
+  starts at contact instead, with ``setup.allow_overlap``).
 * **Resolution**: ``n_particles`` (default 1000) in total, split by volume, so both bodies have the same
   cubic-lattice spacing Δ = ((V_t + V_p) / N)^(1/3); if that leaves the projectile fewer than
   ``min_projectile_particles`` (20) the spacing is refined to give it that many, up to a total of
@@ -204,6 +206,9 @@ def collision_scenario(collision: dict, settings: dict | None = None) -> tuple[s
     m_tot = t["mass"] + p["mass"]
     contact = r_t + r_p
     separation = spacing
+    mu = G_SI * (t["mass"] + p["mass"])
+    if v_imp**2 - 2.0 * mu / (r_t + r_p) + 2.0 * mu / (r_t + r_p + separation) <= 0.0:
+        separation = 0.0    # a slow, bound approach that does not reach one spacing apart: start at contact
     t_cross = contact / v_imp
     t_ff = math.sqrt(contact**3 / (G_SI * m_tot))
     t_contact = separation / v_imp          # an upper bound: gravity speeds up the approach
@@ -233,7 +238,7 @@ def collision_scenario(collision: dict, settings: dict | None = None) -> tuple[s
         "sph": {"kernel": "cubic_spline", "density": "continuity", "sml_factor": 1.3},
         "gravity": {"enabled": True, "method": "direct" if n_est <= DIRECT_GRAVITY_MAX else "tree",
                     "theta": float(s["theta"]), "G": G_SI},
-        "setup": {"spacing": spacing},
+        "setup": {"spacing": spacing, "allow_overlap": separation == 0.0},
         "materials": materials,
         "bodies": [body("target", lay_t, r_t), body("projectile", lay_p, r_p)],
         "impact": {"projectile": "projectile", "target": "target", "speed": v_imp, "angle_deg": angle,
