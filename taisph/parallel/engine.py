@@ -129,8 +129,10 @@ class Engine:
             self.notes.append('no Dask dashboard: it needs bokeh (pip install "taisph[dashboard]")')
         with dask.config.set({"distributed.scheduler.allowed-failures": self.retries}):
             self.cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1, processes=True,
-                                        host=self.host, dashboard_address=self.dashboard_address if serve
-                                        else None, silence_logs=logging.ERROR)
+                                        host=self.host, silence_logs=logging.ERROR,
+                                        # without the dashboard the scheduler's HTTP server (health, metrics)
+                                        # still starts: on a free port of the same host, not on *:8787
+                                        dashboard_address=self.dashboard_address if serve else f"{self.host}:0")
             self.client = Client(self.cluster)
 
     def _connect(self, address: str) -> None:
