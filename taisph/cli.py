@@ -10,14 +10,23 @@
                     [--mass-cut M] [--redo STAGE]
     taisph plot RUN_DIR
 
-Errors caused by input print one line (file, key, value, reason) and exit with status 2.
+Errors caused by input print one line (file, key, value, reason) and exit with status 2; so do
+errors of the file system (a read-only or missing output directory, a name too long).  Ctrl-C exits
+with status 130 and one line, at any moment: during start-up (imports, ``ti.init``) it is held until
+start-up is done, so that it never lands inside the import of a compiled extension.
+
+Imports: this module imports only the standard library and :mod:`taisph.errors` at the top, so that
+``taisph --help`` and one-line errors of the argument parser are instant; each command imports what it
+needs (numpy, pydantic, h5py, and Taichi, whose import alone takes about a second) inside its function.
+No import here is inside a function to break a cycle.
 """
 
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
-from pathlib import Path
+import threading
 
 from taisph.errors import TaisphError
 
@@ -32,15 +41,21 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--out", help="run directory (default runs/<simulation.name>)")
     r.add_argument("--resume", metavar="RUN_DIR", help="continue the run in RUN_DIR from its checkpoint")
     r.add_argument("--arch", choices=["cpu", "gpu", "cuda", "vulkan", "metal"], help="Taichi backend")
-    r.add_argument("--threads", type=int, help="CPU threads (default: all cores)")
+    r.add_argument("--threads", type=int, help="CPU threads, >= 1 (default: all cores)")
     r.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
-                   help="override a scenario key, e.g. --set setup.spacing=0.2 (repeatable)")
+                   help="override a scenario key, e.g. --set setup.spacing=0.2 (repeatable); with --resume "
+                        "only simulation.end_time, simulation.output_interval, simulation.max_steps, "
+                        "runtime.threads")
     r.add_argument("--overwrite", action="store_true", help="replace the outputs of an existing run directory")
+    r.add_argument("--max-particles", type=float, default=None, metavar="N",
+                   help="refuse scenarios with more particles than this (default 2e7)")
     r.add_argument("--quiet", action="store_true", help="no progress display")
 
     v = sub.add_parser("validate", help="check a scenario file and print the resolved scenario")
     v.add_argument("scenario")
     v.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+    v.add_argument("--max-particles", type=float, default=None, metavar="N",
+                   help="refuse scenarios with more particles than this (default 2e7)")
 
     m = sub.add_parser("materials", help="table of the material library")
     m.add_argument("names", nargs="*")
@@ -76,18 +91,64 @@ def _add_pipeline_parsers(sub) -> None:
     q.add_argument("--redo", action="append", default=[], metavar="STAGE",
                    choices=["sph", "fragments", "nbody"], help="recompute this stage and the later ones")
     q.add_argument("--arch", choices=["cpu", "gpu", "cuda", "vulkan", "metal"], help="Taichi backend")
-    q.add_argument("--threads", type=int, help="CPU threads (default: all cores)")
+    q.add_argument("--threads", type=int, help="CPU threads, >= 1 (default: all cores)")
     q.add_argument("--quiet", action="store_true", help="no progress display")
 
     g = sub.add_parser("plot", help="PNG plots of a run directory into RUN_DIR/plots/")
     g.add_argument("run_dir", metavar="RUN_DIR")
 
 
+class _StartupInterrupts:
+    """Hold SIGINT while the process starts (imports of compiled extensions, ``ti.init``).
+
+    Ctrl-C raised inside the import of a C extension surfaces as an ``ImportError`` ("initialization
+    failed") or a traceback from deep inside Taichi; held, it only sets a flag, and :meth:`release`
+    (called once start-up is done, and always on the way out of :func:`main`) turns it into a
+    ``KeyboardInterrupt`` that :func:`main` reports in one line with status 130.  Only where SIGINT has
+    Python's default handler (a process started in the background ignores SIGINT and keeps ignoring it).
+    """
+
+    def __init__(self) -> None:
+        self.received = False
+        self._old = None
+
+    def hold(self) -> None:
+        if threading.current_thread() is threading.main_thread() and \
+                signal.getsignal(signal.SIGINT) is signal.default_int_handler:
+            self._old = signal.signal(signal.SIGINT, self._handler)
+
+    def _handler(self, signum, frame) -> None:
+        self.received = True
+
+    def release(self, raise_held: bool = True) -> None:
+        if self._old is not None:
+            signal.signal(signal.SIGINT, self._old)
+            self._old = None
+        if self.received and raise_held:
+            self.received = False
+            raise KeyboardInterrupt
+
+
+_startup = _StartupInterrupts()
+
+
 def _init_runtime(scenario_runtime, arch: str | None, threads: int | None):
     from taisph import runtime
 
-    return runtime.init(arch or scenario_runtime.arch, scenario_runtime.precision,
-                        threads or scenario_runtime.threads)
+    rt = runtime.init(arch or scenario_runtime.arch, scenario_runtime.precision,
+                      threads if threads is not None else scenario_runtime.threads)
+    _startup.release()   # start-up is done: a Ctrl-C held until now stops the command here
+    return rt
+
+
+def _max_particles(value: float | None):
+    from taisph.run import DEFAULT_MAX_PARTICLES
+
+    if value is None:
+        return DEFAULT_MAX_PARTICLES
+    if not value >= 1:
+        raise TaisphError(f"--max-particles {value:g}: must be >= 1")
+    return int(value)
 
 
 def cmd_run(args) -> int:
@@ -95,28 +156,32 @@ def cmd_run(args) -> int:
     from rich.table import Table
 
     from taisph.config import load_scenario
-    from taisph.run import Runner
+    from taisph.run import Runner, plan_resume
 
     console = Console(stderr=True)
+    max_particles = _max_particles(args.max_particles)
     if args.resume:
-        from taisph.config.loader import read_toml, validate_scenario
-
-        scen_file = Path(args.resume) / "scenario.toml"
-        if scen_file.is_file():
-            rt = _init_runtime(validate_scenario(read_toml(scen_file), str(scen_file)).runtime, args.arch,
-                               args.threads)
-        else:
-            rt = None
-        runner = Runner.resume(args.resume, args.overrides)
-        console.print(f"resuming {args.resume} at t = {runner.sim.t:.6g} s (step {runner.sim.step_count})")
+        for given, what in ((args.scenario, f"a scenario file ({args.scenario})"), (args.out, "--out"),
+                            (args.overwrite, "--overwrite")):
+            if given:
+                raise TaisphError(f"taisph run --resume {args.resume}: {what} cannot be given with --resume (a "
+                                  "resumed run keeps RUN_DIR/scenario.toml; change only simulation.end_time, "
+                                  "simulation.output_interval, simulation.max_steps or runtime.threads with --set)")
+        plan = plan_resume(args.resume, args.overrides)
+        rt = _init_runtime(plan.scenario.runtime, args.arch, args.threads)
+        runner = Runner.resume(args.resume, plan=plan)
+        console.print(f"resuming {args.resume} at t = {runner.sim.t:.6g} s (step {runner.sim.step_count})",
+                      markup=False)
     else:
         if not args.scenario:
             raise TaisphError("taisph run: give a SCENARIO.toml or --resume RUN_DIR")
-        rt = _init_runtime(load_scenario(args.scenario, args.overrides).runtime, args.arch, args.threads)
+        scenario = load_scenario(args.scenario, args.overrides + ([f"runtime.arch={args.arch}"] if args.arch else []))
+        rt = _init_runtime(scenario.runtime, args.arch, args.threads)
         runner = Runner.fresh(args.scenario, args.out, args.overrides, overwrite=args.overwrite,
-                              arch=args.arch)
-    if rt is not None:
-        console.print(f"{runner.sim.n:,} particles, dim {runner.sim.dim}; {rt.describe()}")
+                              arch=args.arch, scenario=scenario, max_particles=max_particles)
+    for note in runner.notes:
+        print(f"taisph: {note}", file=sys.stderr, flush=True)
+    console.print(f"{runner.sim.n:,} particles, dim {runner.sim.dim}; {rt.describe()}", markup=False)
     rep = getattr(runner.sim, "relax_report", None)
     if rep is not None:
         state = "settled" if rep.settled else "NOT settled (raise relax.max_steps or lower relax.damping)"
@@ -126,7 +191,7 @@ def cmd_run(args) -> int:
         summary = runner.run(progress=not args.quiet)
     except KeyboardInterrupt:
         console.print(f"stopped at t = {runner.sim.t:.6g} s; the checkpoint is written: continue with "
-                      f"'taisph run --resume {runner.run_dir}'")
+                      f"'taisph run --resume {runner.run_dir}'", markup=False)
         return 130
     table = Table(title=f"taisph run {runner.scenario.simulation.name}: done", show_header=False)
     for k, v in summary.lines():
@@ -136,17 +201,23 @@ def cmd_run(args) -> int:
 
 
 def cmd_validate(args) -> int:
-    from taisph.config import load_scenario, scenario_to_toml
-
-    scenario = load_scenario(args.scenario, args.overrides)
-    print(scenario_to_toml(scenario))
-    # build materials and bodies too, so that material and geometry errors show here as well
     from taisph import runtime
+    from taisph.config import load_scenario, scenario_to_toml
+    from taisph.run import check_initial_state, check_size
     from taisph.setup.scene import build_scene
     from taisph.simulation import scenario_materials
 
-    runtime.init("cpu", scenario.runtime.precision)
-    scene = build_scene(scenario, scenario_materials(scenario, args.scenario), args.scenario)
+    max_particles = _max_particles(args.max_particles)
+    scenario = load_scenario(args.scenario, args.overrides)
+    # build materials and bodies too, so that material, size and geometry errors show here as well
+    if not runtime.is_initialised():   # (in-process callers, e.g. the tests, have their runtime already)
+        runtime.init("cpu", scenario.runtime.precision)
+    _startup.release()
+    materials = scenario_materials(scenario, args.scenario)
+    check_size(scenario, args.scenario, max_particles)
+    scene = build_scene(scenario, materials, args.scenario)
+    check_initial_state(scene.rho, scene.u, scene.m, scene.body, scene.material, materials, scenario, args.scenario)
+    print(scenario_to_toml(scenario))
     print(f"# {len(scene.m):,} particles", file=sys.stderr)
     print(f"# {args.scenario}: valid ({len(scenario.bodies)} bodies)", file=sys.stderr)
     return 0
@@ -158,6 +229,7 @@ def cmd_materials(args) -> int:
 
     from taisph.materials.library import material_table
 
+    _startup.release()
     rows = material_table(args.names or None)
     table = Table(title="taisph material library")
     if rows:
@@ -189,6 +261,7 @@ def _snapshot_arg(text: str) -> str | int:
 def cmd_fragments(args) -> int:
     from taisph.analysis.fragments import analyse_run, summary_text
 
+    _startup.release()
     if not args.linking_length > 0:
         raise TaisphError(f"--linking-length {args.linking_length}: must be > 0 (units of h)")
     if args.target is not None:
@@ -239,6 +312,7 @@ def cmd_pipeline(args) -> int:
 def cmd_plot(args) -> int:
     from taisph.plot import plot_run
 
+    _startup.release()
     for path in plot_run(args.run_dir):
         print(path)
     return 0
@@ -249,21 +323,35 @@ COMMANDS = {"run": cmd_run, "validate": cmd_validate, "materials": cmd_materials
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = _parser()
-    args = parser.parse_args(argv)
-    if args.version:
-        from taisph import __version__
-
-        print(f"taisph {__version__}")
-        return 0
-    if args.command is None:
-        parser.print_help()
-        return 2
+    _startup.hold()
     try:
+        parser = _parser()
+        args = parser.parse_args(argv)
+        if args.version:
+            from taisph import __version__
+
+            print(f"taisph {__version__}")
+            return 0
+        if args.command is None:
+            parser.print_help()
+            return 2
         return COMMANDS[args.command](args)
     except TaisphError as exc:
-        print(f"taisph: error: {exc}", file=sys.stderr)
+        print(f"taisph: error: {_one_line(exc)}", file=sys.stderr)
         return 2
+    except OSError as exc:   # the file system refused: read-only or missing directory, name too long, disk full
+        where = f" ({exc.filename})" if exc.filename else ""
+        print(f"taisph: error: {exc.strerror or _one_line(exc)}{where}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("taisph: interrupted", file=sys.stderr)
+        return 130
+    finally:
+        _startup.release(raise_held=False)
+
+
+def _one_line(exc: BaseException) -> str:
+    return " ".join(str(exc).split())
 
 
 if __name__ == "__main__":  # pragma: no cover

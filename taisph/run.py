@@ -7,30 +7,42 @@ Run directory (see the README's "Output" section)::
     RUN_DIR/conserved.csv      time, step, n, mass, momentum, angular momentum, energies per output
     RUN_DIR/checkpoint.h5      the state at the last output (and every ``checkpoint_wall`` seconds)
     RUN_DIR/failed_state.h5    only if the state went bad: the state at that moment
+    RUN_DIR/resume_log.txt     one line per --resume: when, at which t and step, which keys changed
 
 Every file is written atomically (temporary file, then rename), so a run killed at any moment leaves
 the last good snapshot and checkpoint, and ``taisph run --resume RUN_DIR`` continues from there to the
-same result as a run straight through.
+same result as a run straight through.  A resumed run may change only :data:`RESUME_KEYS` (when and how
+often it writes, not what it computes); a snapshot that cannot be read is moved to ``snapshots/damaged/``.
+
+Before anything is allocated the size of a scenario is estimated (:func:`estimate_size`) and refused
+beyond ``max_particles`` or the machine's available memory; before the first step the initial state is
+checked (:func:`check_initial_state`); during the run a stable step below ``integrator.dt_collapse`` x
+end time stops it, naming the limiter and the particle, with the state kept.
 """
 
 from __future__ import annotations
 
+import copy
 import math
+import os
 import shutil
 import signal
 import sys
 import threading
 import time
 from dataclasses import dataclass, field
+from datetime import datetime, timezone
 from pathlib import Path
 
+import h5py
 import numpy as np
 
 from taisph.config import Scenario, load_scenario, scenario_to_toml
-from taisph.config.loader import apply_overrides, read_toml, validate_scenario
-from taisph.errors import RunDirError, StateError
+from taisph.config.loader import apply_overrides, parse_value, read_toml, validate_scenario
+from taisph.errors import ConfigError, RunDirError, StateError
 from taisph.io import (
     ConservedLog,
+    atomic_path,
     atomic_write_text,
     read_checkpoint,
     write_checkpoint,
@@ -38,9 +50,206 @@ from taisph.io import (
     write_xdmf,
 )
 from taisph.io.conserved import DEFAULT_COLUMNS
-from taisph.io.snapshots import snapshot_path
+from taisph.io.snapshots import move_damaged_snapshots, snapshot_path
+from taisph.setup.relax import relax_if_requested
+from taisph.setup.shapes import make_shape
+from taisph.simulation import Simulation
+from taisph.state import DERIVED, EVOLVED, PRIMARY
 
 COLUMNS = DEFAULT_COLUMNS   # time, step, n, mass, momentum, angular momentum, energies
+
+#: the scenario keys ``--resume --set`` may change: when the run ends and how often it writes, the CPU
+#: threads; everything else (physics, geometry, numerics) stays as the run started
+RESUME_KEYS = ("simulation.end_time", "simulation.output_interval", "simulation.max_steps", "runtime.threads")
+
+#: largest particle count a run takes unless told otherwise (``--max-particles``)
+DEFAULT_MAX_PARTICLES = 20_000_000
+
+#: files and folders of a run directory that ``--overwrite`` replaces
+RUN_OUTPUTS = ("snapshots", "checkpoint.h5", "conserved.csv", "failed_state.h5", "scenario.toml", "resume_log.txt",
+               "fragments", "nbody", "plots", "report.json", "pipeline.json")
+
+_NEIGHBOUR_WIDTH = {1: 16, 2: 48, 3: 112}   # neighbour-list slots per particle (taisph.sph.neighbors)
+_EOS_NEEDS_U = ("ideal_gas", "tillotson")   # EOS whose pressure needs u >= 0 (thermal energy)
+
+
+# ---------------------------------------------------------------------------------------------- size guard
+@dataclass
+class SizeEstimate:
+    counts: list[tuple[str, int]]      # (body key, particles)
+    bytes_per_particle: int
+
+    @property
+    def n(self) -> int:
+        return sum(c for _, c in self.counts)
+
+    @property
+    def bytes(self) -> float:
+        return float(self.n) * self.bytes_per_particle
+
+
+def bytes_per_particle(dim: int, precision: str) -> int:
+    """Bytes one particle needs: the state arrays (:mod:`taisph.state`: primary, derived, the integrator's
+    copies of the evolved ones), the neighbour list and grid, and the set-up's numpy arrays (about the
+    primary arrays again, in float64).  A lower bound: flaws and gravity trees come on top."""
+    real = 8 if precision == "f64" else 4
+    per = {"sca": 1, "vec": dim, "ten": dim * dim}
+    state = sum(per[kind] * (real if typ == "f" else 4) for kind, typ in (*PRIMARY.values(), *DERIVED.values()))
+    state += sum(2 * per[PRIMARY[name][0]] * real for name, _ in EVOLVED) + 4
+    neighbours = 4 * (_NEIGHBOUR_WIDTH[dim] + 5) + 8 * (dim + 1)
+    setup = 8 * (2 * dim + 8)
+    return int(state + neighbours + setup)
+
+
+def estimate_size(scenario: Scenario, source: str | None = None) -> SizeEstimate:
+    """Particles per body, from its shape's volume and its lattice spacing, before anything is built.
+
+    A cubic lattice of spacing s fills a volume V with V / s^d sites; a hexagonal close packing with
+    nearest-neighbour distance s has √2 / s³ sites per unit volume in 3D (2/√3 / s² in 2D).
+    """
+    dim = scenario.simulation.dim
+    counts = []
+    for i, b in enumerate(scenario.bodies):
+        key = f"bodies.{i}"
+        if b.n_particles is not None and b.spacing is None:
+            counts.append((key, int(b.n_particles)))
+            continue
+        spacing = b.spacing if b.spacing is not None else scenario.setup.spacing * b.spacing_factor
+        try:
+            volume = make_shape(dict(b.shape), prefix=f"{key}.shape").volume(dim)
+        except ConfigError as exc:
+            raise ConfigError(source, exc.key, exc.value, exc.reason) from None
+        packing = {3: math.sqrt(2.0), 2: 2.0 / math.sqrt(3.0), 1: 1.0}[dim] if b.lattice == "hcp" else 1.0
+        n = packing * volume / spacing ** dim
+        counts.append((key, int(min(n, 1e300))))
+    return SizeEstimate(counts, bytes_per_particle(dim, scenario.runtime.precision))
+
+
+def available_memory() -> int | None:
+    """Bytes of memory available to a new allocation (Linux: MemAvailable), or None where unknown."""
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):
+        return None
+
+
+def check_size(scenario: Scenario, source: str | None = None,
+               max_particles: int | None = DEFAULT_MAX_PARTICLES) -> SizeEstimate:
+    """Refuse a scenario whose particle count exceeds ``max_particles`` or whose estimated memory exceeds
+    the available memory, naming the numbers and the largest body; returns the estimate."""
+    est = estimate_size(scenario, source)
+    key, biggest = max(est.counts, key=lambda kc: kc[1])
+    spacing_key = f"{key}.spacing" if scenario.bodies[int(key.split(".")[1])].spacing is not None \
+        else "setup.spacing"
+    gib = est.bytes / 2**30
+    if max_particles is not None and est.n > max_particles:
+        raise ConfigError(source, spacing_key, _spacing_of(scenario, key),
+                          f"gives about {est.n:.3g} particles ({key}: {biggest:.3g}), ~{gib:.3g} GiB; the "
+                          f"limit is {max_particles:.3g} (raise it with --max-particles)")
+    avail = available_memory()
+    if avail is not None and est.bytes > avail:
+        raise ConfigError(source, spacing_key, _spacing_of(scenario, key),
+                          f"gives about {est.n:.3g} particles x {est.bytes_per_particle} bytes = {gib:.3g} GiB, "
+                          f"more than the {avail / 2**30:.3g} GiB of memory available")
+    return est
+
+
+def _spacing_of(scenario: Scenario, key: str):
+    b = scenario.bodies[int(key.split(".")[1])]
+    if b.spacing is not None:
+        return b.spacing
+    if b.n_particles is not None:
+        return f"n_particles = {b.n_particles}"
+    return scenario.setup.spacing
+
+
+# ------------------------------------------------------------------------------------- initial state check
+def check_initial_state(rho: np.ndarray, u: np.ndarray, m: np.ndarray, body: np.ndarray, material: np.ndarray,
+                        materials, scenario: Scenario, source: str | None = None) -> None:
+    """Refuse an unphysical initial state: density or mass not finite and > 0, u not finite, or u < 0 in a
+    material whose EOS takes the pressure from the thermal energy (ideal gas p = (γ-1)ρu, Tillotson).
+
+    Names the body, the scenario key that set the quantity, its value and how many particles are affected.
+    """
+    def fail(mask: np.ndarray, quantity: str, values: np.ndarray, reason: str) -> None:
+        i = int(np.flatnonzero(mask)[0])
+        ib = int(body[i])
+        b = scenario.bodies[ib]
+        key = f"bodies.{ib}"
+        if quantity == "u":
+            key += ".pressure" if b.pressure is not None else (".layers" if b.layers and b.u == 0.0 else ".u")
+            shown = b.pressure if b.pressure is not None else float(values[i])
+        elif quantity == "rho":
+            key += ".rho" if b.rho is not None else ".material"
+            shown = b.rho if b.rho is not None else float(values[i])
+        else:
+            key += ".shape"
+            shown = float(values[i])
+        raise ConfigError(source, key, shown, f"body {b.name!r}: {reason} ({int(mask.sum()):,} of its "
+                                              f"particles, first: {quantity} = {float(values[i]):.6g})")
+
+    for name, values, unit in (("rho", rho, "kg/m^3"), ("m", m, "kg")):
+        bad = ~(np.isfinite(values) & (values > 0))
+        if bad.any():
+            fail(bad, name, values, f"initial {name} must be finite and > 0 {unit}")
+    bad = ~np.isfinite(u)
+    if bad.any():
+        fail(bad, "u", u, "initial u must be finite")
+    needs_u = np.array([mt.eos in _EOS_NEEDS_U for mt in materials])[material]
+    bad = needs_u & (u < 0.0)
+    if bad.any():
+        eos = materials[int(material[np.flatnonzero(bad)[0]])].eos
+        what = "negative pressure: the ideal gas has p = (gamma-1) rho u >= 0" if eos == "ideal_gas" \
+            else f"the {eos} EOS needs u >= 0 J/kg"
+        fail(bad, "u", u, f"initial u < 0 ({what})")
+
+
+# ------------------------------------------------------------------------------------------ resume planning
+@dataclass
+class ResumePlan:
+    """What ``--resume`` will do: the run's scenario before and after the allowed overrides."""
+
+    run_dir: Path
+    scenario: Scenario           # as it will continue
+    started: Scenario            # as RUN_DIR/scenario.toml has it
+    changes: list[tuple[str, object, object]]   # (key, before, after)
+
+
+def _get(model, key: str):
+    node = model
+    for part in key.split("."):
+        node = getattr(node, part)
+    return node
+
+
+def plan_resume(run_dir: str | Path, overrides: list[str] | None = None) -> ResumePlan:
+    """Check that ``run_dir`` can be resumed and that ``overrides`` touch only :data:`RESUME_KEYS`."""
+    run_dir = Path(run_dir)
+    scen_file = run_dir / "scenario.toml"
+    if not run_dir.is_dir():
+        raise RunDirError(f"run directory {run_dir} does not exist")
+    if not scen_file.is_file() or not (run_dir / "checkpoint.h5").is_file():
+        raise RunDirError(f"{run_dir} is not a resumable run directory (needs scenario.toml and "
+                          "checkpoint.h5)")
+    data = read_toml(scen_file)
+    started = validate_scenario(copy.deepcopy(data), str(scen_file))
+    for item in overrides or []:
+        key = item.split("=", 1)[0].strip()
+        if "=" in item and key not in RESUME_KEYS:
+            raise ConfigError(str(scen_file), key, parse_value(item.split("=", 1)[1]),
+                              f"cannot change on --resume: the run continues with the physics, geometry and "
+                              f"numerics it started with (allowed: {', '.join(RESUME_KEYS)}); start a new "
+                              "run for this")
+    scenario = validate_scenario(apply_overrides(data, overrides, str(scen_file)), str(scen_file))
+    changes = [(k, _get(started, k), _get(scenario, k)) for k in RESUME_KEYS if _get(started, k) != _get(scenario, k)]
+    return ResumePlan(run_dir, scenario, started, changes)
 
 
 @dataclass
@@ -80,75 +289,119 @@ class Runner:
 
     def __init__(self, scenario: Scenario, run_dir: Path, source: str | None = None,
                  checkpoint_wall: float = 600.0) -> None:
-        from taisph.simulation import Simulation
-
         self.scenario = scenario
         self.run_dir = Path(run_dir)
         self.source = source
         self.sim = Simulation(scenario, source=source)
         self.checkpoint_wall = checkpoint_wall
-        sim_cfg = scenario.simulation
-        self.output_interval = sim_cfg.output_interval or sim_cfg.end_time / 10.0
-        self.n_outputs = max(1, int(math.ceil(sim_cfg.end_time / self.output_interval - 1e-9)))
+        self.output_origin: tuple[int, float] = (0, 0.0)   # output k is at t0 + (k - k0) * interval
+        self._schedule()
         self.next_output = 0
         self.log: ConservedLog | None = None
         self.initial: dict[str, float] | None = None
         self.scales: dict[str, float] = {}
+        self.notes: list[str] = []   # one-line remarks for the user (damaged snapshots moved, resume changes)
+
+    def _schedule(self) -> None:
+        sim_cfg = self.scenario.simulation
+        self.output_interval = sim_cfg.output_interval or sim_cfg.end_time / 10.0
+        k0, t0 = self.output_origin
+        self.n_outputs = max(1, k0 + int(math.ceil((sim_cfg.end_time - t0) / self.output_interval - 1e-9)))
+
+    def output_time(self, index: int) -> float:
+        k0, t0 = self.output_origin
+        return min(self.scenario.simulation.end_time, t0 + (index - k0) * self.output_interval)
 
     # ------------------------------------------------------------------ construction
     @classmethod
     def fresh(cls, path: str | Path, run_dir: str | Path | None = None, overrides: list[str] | None = None,
-              overwrite: bool = False, arch: str | None = None) -> Runner:
-        extra = list(overrides or [])
-        if arch:
-            extra.append(f"runtime.arch={arch}")
-        scenario = load_scenario(path, extra)
+              overwrite: bool = False, arch: str | None = None, scenario: Scenario | None = None,
+              max_particles: int | None = DEFAULT_MAX_PARTICLES) -> Runner:
+        """A new run of the scenario file ``path`` (or of ``scenario``, already loaded from it) into
+        ``run_dir``.  Everything is validated and built before the run directory is touched: a scenario that
+        fails leaves an existing run as it was (also with ``overwrite``) and creates no empty directory."""
+        if scenario is None:
+            extra = list(overrides or [])
+            if arch:
+                extra.append(f"runtime.arch={arch}")
+            scenario = load_scenario(path, extra)
         run_dir = Path(run_dir) if run_dir else Path("runs") / scenario.simulation.name
-        if run_dir.exists() and any(run_dir.iterdir()):
-            if not overwrite:
-                raise RunDirError(f"run directory {run_dir} is not empty: continue it with "
-                                  f"'taisph run --resume {run_dir}', or pass --overwrite")
-            # everything derived from the old run goes, so no later stage mixes old tables with new snapshots
-            for name in ("snapshots", "checkpoint.h5", "conserved.csv", "failed_state.h5", "scenario.toml",
-                         "fragments", "nbody", "plots", "report.json", "pipeline.json"):
+        if run_dir.exists() and not run_dir.is_dir():
+            raise RunDirError(f"run directory {run_dir} is a file, not a directory: give another --out")
+        existing = run_dir.is_dir() and any(run_dir.iterdir())
+        if existing and not overwrite:
+            raise RunDirError(f"run directory {run_dir} is not empty: continue it with "
+                              f"'taisph run --resume {run_dir}', or pass --overwrite")
+        check_size(scenario, str(path), max_particles)
+        runner = cls(scenario, run_dir, source=str(path))
+        sim = runner.sim
+        check_initial_state(sim.state.get("rho"), sim.state.get("u"), sim.state.get("m"), sim.state.get("body"),
+                            sim.state.get("mat"), sim.materials, scenario, str(path))
+        if scenario.relax is not None:
+            # damped relaxation of a self-gravitating body before t = 0 (fresh runs only; a resumed run
+            # continues from its checkpoint, which holds the relaxed state)
+            relax_if_requested(runner.sim)   # keeps its report as runner.sim.relax_report
+        # only now, with the new run built, does the old one go: everything derived from it, so that no
+        # later stage mixes old tables with new snapshots
+        if existing:
+            for name in RUN_OUTPUTS:
                 p = run_dir / name
                 if p.is_dir():
                     shutil.rmtree(p)
                 elif p.exists():
                     p.unlink()
-        run_dir.mkdir(parents=True, exist_ok=True)
-        runner = cls(scenario, run_dir, source=str(path))
-        if scenario.relax is not None:
-            # damped relaxation of a self-gravitating body before t = 0 (fresh runs only; a resumed run
-            # continues from its checkpoint, which holds the relaxed state)
-            from taisph.setup.relax import relax_if_requested
-
-            relax_if_requested(runner.sim)   # keeps its report as runner.sim.relax_report
-        atomic_write_text(run_dir / "scenario.toml", scenario_to_toml(scenario))
-        runner.log = ConservedLog(run_dir / "conserved.csv", COLUMNS)
-        runner._output()
+        created = not run_dir.exists()
+        try:
+            run_dir.mkdir(parents=True, exist_ok=True)
+            atomic_write_text(run_dir / "scenario.toml", scenario_to_toml(scenario))
+            runner.log = ConservedLog(run_dir / "conserved.csv", COLUMNS)
+            runner._output()
+        except OSError as exc:
+            if created:
+                shutil.rmtree(run_dir, ignore_errors=True)
+            raise RunDirError(f"cannot write the run directory {run_dir}: {exc.strerror or exc}"
+                              f"{f' ({exc.filename})' if exc.filename else ''}") from None
+        except BaseException:
+            if created:
+                shutil.rmtree(run_dir, ignore_errors=True)
+            raise
         return runner
 
     @classmethod
-    def resume(cls, run_dir: str | Path, overrides: list[str] | None = None) -> Runner:
-        run_dir = Path(run_dir)
+    def resume(cls, run_dir: str | Path, overrides: list[str] | None = None,
+               plan: ResumePlan | None = None) -> Runner:
+        """Continue the run in ``run_dir`` from its checkpoint.  ``overrides`` may change only
+        :data:`RESUME_KEYS` (``plan``: the result of :func:`plan_resume`, if the caller made it already).
+        Snapshots that cannot be read are moved to ``snapshots/damaged/`` (see :attr:`notes`)."""
+        plan = plan or plan_resume(run_dir, overrides)
+        run_dir = plan.run_dir
         scen_file = run_dir / "scenario.toml"
-        ckpt = run_dir / "checkpoint.h5"
-        if not scen_file.is_file() or not ckpt.is_file():
-            raise RunDirError(f"{run_dir} is not a resumable run directory (needs scenario.toml and "
-                              "checkpoint.h5)")
-        data = apply_overrides(read_toml(scen_file), overrides, str(scen_file))
-        scenario = validate_scenario(data, str(scen_file))
+        scenario = plan.scenario
         runner = cls(scenario, run_dir, source=str(scen_file))
-        arrays, meta = read_checkpoint(ckpt)
+        arrays, meta = read_checkpoint(run_dir / "checkpoint.h5")
         runner.sim.restore(arrays, meta["simulation"])
         runner.next_output = int(meta["next_output"])
         runner.initial = meta.get("initial")
         runner.scales = meta.get("scales", {})
-        if overrides:
+        origin = meta.get("output_origin")
+        runner.output_origin = (int(origin[0]), float(origin[1])) if origin else (0, 0.0)
+        t = runner.sim.t
+        changed = {k for k, _, _ in plan.changes}
+        if "simulation.end_time" in changed and scenario.simulation.end_time <= t * (1 + 1e-12):
+            raise ConfigError(str(scen_file), "simulation.end_time", scenario.simulation.end_time,
+                              f"the run is already at t = {t:.6g} s: give a later end time")
+        if "simulation.output_interval" in changed:   # the new interval counts from now, no index gaps
+            runner.output_origin = (runner.next_output - 1, t)
+        runner._schedule()
+        for old, new, why in move_damaged_snapshots(run_dir):
+            runner.notes.append(f"snapshot {old} is damaged ({why}): moved to {new}; its output is lost, "
+                                "the run continues from its checkpoint")
+        if plan.changes:
             atomic_write_text(scen_file, scenario_to_toml(scenario))
+            runner.notes.append("changed on resume: " + ", ".join(f"{k} {a} -> {b}" for k, a, b in plan.changes))
+        _append_resume_log(run_dir, t, runner.sim.step_count, plan.changes)
         runner.log = ConservedLog(run_dir / "conserved.csv", COLUMNS, resume=True)
-        runner.log.truncate_after(runner.sim.t * (1 + 1e-12))
+        runner.log.truncate_after(t * (1 + 1e-12))
         return runner
 
     # ------------------------------------------------------------------ outputs
@@ -175,7 +428,7 @@ class Runner:
 
     def _checkpoint(self) -> None:
         meta = {"simulation": self.sim.checkpoint_meta(), "next_output": self.next_output,
-                "initial": self.initial, "scales": self.scales}
+                "initial": self.initial, "scales": self.scales, "output_origin": list(self.output_origin)}
         write_checkpoint(self.run_dir / "checkpoint.h5", self.sim.checkpoint_arrays(), meta)
         self._last_ckpt_wall = time.time()
 
@@ -202,6 +455,7 @@ class Runner:
         sim = self.sim
         end = self.scenario.simulation.end_time
         max_steps = self.scenario.simulation.max_steps
+        dt_floor = self.scenario.integrator.dt_collapse * end
         wall0 = time.time()
         steps0 = sim.step_count
         self._last_ckpt_wall = wall0
@@ -210,10 +464,12 @@ class Runner:
         try:
             with reporter, stop:
                 while self.next_output <= self.n_outputs and sim.step_count < max_steps:
-                    t_out = min(end, self.next_output * self.output_interval)
+                    t_out = self.output_time(self.next_output)
 
                     def callback(s, t_out=t_out):
                         reporter.update()
+                        if float(s.dt_limits.min()) < dt_floor:
+                            raise StateError(_collapse_message(s, dt_floor, end))
                         if time.time() - self._last_ckpt_wall > self.checkpoint_wall:
                             self._checkpoint()
                         stop.check()   # Ctrl-C / SIGTERM: stop here, between two complete steps
@@ -274,11 +530,57 @@ class _DeferredStop:
             raise KeyboardInterrupt(signal.Signals(self.received).name)
 
 
+def _append_resume_log(run_dir: Path, t: float, step: int, changes) -> None:
+    """One line per resume in ``RUN_DIR/resume_log.txt`` (written atomically, earlier lines kept)."""
+    path = run_dir / "resume_log.txt"
+    before = path.read_text(encoding="utf-8") if path.is_file() else ""
+    when = datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
+    what = "; ".join(f"{k}: {a} -> {b}" for k, a, b in changes) or "no changes"
+    atomic_write_text(path, before + f"{when} resumed at t = {t!r} s, step {step}: {what}\n")
+
+
+def _limiting_particle(sim, criterion: str) -> int:
+    """Index of the particle that sets the step of ``criterion`` (the expressions of
+    :func:`taisph.integrate.timestep.timestep`; for u and S the sound-speed scale is the local c², so the
+    particle is the one changing fastest relative to its value)."""
+    st = sim.state
+    get = st.get
+    h, c = get("sml"), get("cs")
+    tiny = 1e-300
+    if criterion == "courant":
+        vis = sim.scenario.sph.viscosity
+        return int(np.argmin(h / (c + 1.2 * (vis.alpha * c + vis.beta * get("max_mu")) + tiny)))
+    if criterion == "force":
+        a = np.linalg.norm(get("dvdt").reshape(sim.n, -1), axis=1)
+        return int(np.argmax(a / h))
+    if criterion == "rho":
+        return int(np.argmax(np.abs(get("drho")) / (get("rho") + tiny)))
+    if criterion == "u":
+        return int(np.argmax(np.abs(get("du")) / (np.abs(get("u")) + c * c + tiny)))
+    if criterion == "S":
+        ds = np.abs(get("dS").reshape(sim.n, -1)).max(axis=1)
+        s_ = np.abs(get("S").reshape(sim.n, -1)).max(axis=1)
+        return int(np.argmax(ds / (s_ + get("rho") * c * c + tiny)))
+    if criterion == "sml":
+        return int(np.argmax(np.abs(get("dsml")) / h))
+    return int(np.argmax(np.maximum(get("ddamage_root"), np.abs(get("dalpha_p")) / (get("alpha_p") - 0.99))))
+
+
+def _collapse_message(sim, floor: float, end: float) -> str:
+    criterion = sim.dt_limiter
+    i = _limiting_particle(sim, criterion)
+    x = sim.state.get("x").reshape(sim.n, -1)[i]
+    pid = int(sim.state.get("pid")[i])
+    body = sim.body_names[int(sim.state.get("body")[i])]
+    where = ", ".join(f"{v:.6g}" for v in x)
+    return (f"time step collapsed at t = {sim.t:.6g} s (step {sim.step_count}): the stable step "
+            f"{float(sim.dt_limits.min()):.3g} s is below integrator.dt_collapse x end_time = {floor:.3g} s, "
+            f"limited by the {criterion} criterion at particle {pid} (body {body!r}) at x = ({where}) m, "
+            f"rho = {float(sim.state.get('rho')[i]):.6g}, u = {float(sim.state.get('u')[i]):.6g}, "
+            f"p = {float(sim.state.get('p')[i]):.6g}")
+
+
 def _write_failed(path: Path, sim) -> None:
-    import h5py
-
-    from taisph.io.atomic import atomic_path
-
     with atomic_path(path) as tmp, h5py.File(tmp, "w") as f:
         for k, v in sim.state.to_numpy().items():
             f.create_dataset(k, data=v)

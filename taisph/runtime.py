@@ -8,6 +8,8 @@ settings raises, because Taichi would silently drop every compiled kernel and al
 from __future__ import annotations
 
 import os
+import subprocess
+import sys
 from dataclasses import dataclass
 
 import taichi as ti
@@ -44,14 +46,66 @@ class Runtime:
 
 _current: Runtime | None = None
 
+#: the GPU backends ``arch="gpu"`` tries, in order (Metal only exists on macOS)
+GPU_BACKENDS = ("cuda", "vulkan", "metal") if sys.platform == "darwin" else ("cuda", "vulkan")
+
+_PROBE = ("import sys, taichi as ti\n"
+          "ti.init(arch=getattr(ti, sys.argv[1]), log_level=ti.ERROR)\n"
+          "print('BACKEND', str(ti.lang.impl.current_cfg().arch).split('.')[-1])\n")
+
+
+def probe_backend(arch: str, timeout: float = 120.0) -> tuple[bool, str]:
+    """Whether Taichi starts on the GPU backend ``arch`` (cuda, vulkan, metal) on this machine.
+
+    Tried in a child process, because ``ti.init`` on a machine without the device may crash the process
+    (Taichi 1.7.4, ``arch=ti.gpu`` without a GPU: a segmentation fault) or silently start on the CPU.
+    Returns (ok, why-not).
+    """
+    try:
+        res = subprocess.run([sys.executable, "-c", _PROBE, arch], capture_output=True, text=True,
+                             timeout=timeout)
+    except subprocess.TimeoutExpired:
+        return False, f"no answer in {timeout:.0f} s"
+    backend = next((ln.split()[1] for ln in res.stdout.splitlines() if ln.startswith("BACKEND ")), None)
+    if res.returncode != 0:
+        return False, f"ti.init failed (exit status {res.returncode})"
+    if backend != arch:
+        return False, f"taichi started on {backend} instead"
+    return True, ""
+
+
+def resolve_arch(arch: str) -> tuple[str, str | None]:
+    """The backend to start for ``arch``, and a one-line note when that is not what was asked for.
+
+    ``cpu``: the CPU.  ``gpu``: the first of :data:`GPU_BACKENDS` that starts (probed safely, see
+    :func:`probe_backend`), else the CPU with a note.  ``cuda``/``vulkan``/``metal``: that backend if it
+    starts, else a :class:`TaisphError` (asking for one backend by name and getting another is an error).
+    """
+    if arch == "cpu":
+        return "cpu", None
+    if arch == "gpu":
+        tried = []
+        for cand in GPU_BACKENDS:
+            ok, why = probe_backend(cand)
+            if ok:
+                return cand, None
+            tried.append(f"{cand}: {why}")
+        return "cpu", f"no GPU backend available ({'; '.join(tried)}); running on the CPU"
+    ok, why = probe_backend(arch)
+    if not ok:
+        raise TaisphError(f"arch = {arch!r}: the {arch} backend does not start on this machine ({why}); "
+                          "use --arch cpu, or --arch gpu to take any GPU backend or else the CPU")
+    return arch, None
+
 
 def init(arch: str = "cpu", precision: str = "f64", threads: int | None = None,
          debug: bool = False, offline_cache: bool = True) -> Runtime:
     """Initialise Taichi once for this process and return what was started.
 
-    ``arch="gpu"`` takes the first GPU backend Taichi finds (CUDA, Vulkan, Metal) and reports which;
-    it falls back to the CPU with a warning if there is none.  ``threads`` sets the CPU thread count
-    (default: all cores).
+    ``arch="gpu"`` takes the first GPU backend that starts (CUDA, Vulkan, Metal; probed in a child
+    process, :func:`resolve_arch`) and falls back to the CPU with one line on stderr if there is none;
+    ``arch="cuda"`` (or vulkan, metal) raises :class:`TaisphError` if that backend does not start.
+    ``threads`` sets the CPU thread count (default: all cores; must be >= 1).
     """
     global _current
     if arch not in ARCHS:
@@ -66,7 +120,13 @@ def init(arch: str = "cpu", precision: str = "f64", threads: int | None = None,
                 f"taichi already initialised as {_current.describe()}; "
                 f"cannot re-initialise as arch={arch}, precision={precision} in the same process")
         return _current
-    ti_arch = {"cpu": ti.cpu, "gpu": ti.gpu, "cuda": ti.cuda, "vulkan": ti.vulkan, "metal": ti.metal}[arch]
+    if threads is not None and (isinstance(threads, bool) or not isinstance(threads, int) or threads < 1):
+        raise TaisphError(f"runtime.threads = {threads!r}: must be a whole number >= 1 (leave it out for all "
+                          "cores)")
+    start, note = resolve_arch(arch)
+    if note:
+        print(f"taisph: {note}", file=sys.stderr, flush=True)
+    ti_arch = {"cpu": ti.cpu, "cuda": ti.cuda, "vulkan": ti.vulkan, "metal": ti.metal}[start]
     kwargs = dict(arch=ti_arch, default_fp=ti.f64 if precision == "f64" else ti.f32,
                   default_ip=ti.i32, debug=debug, offline_cache=offline_cache,
                   log_level=ti.WARN)
@@ -74,10 +134,6 @@ def init(arch: str = "cpu", precision: str = "f64", threads: int | None = None,
         kwargs["cpu_max_num_threads"] = int(threads)
     ti.init(**kwargs)
     backend = str(ti.lang.impl.current_cfg().arch).split(".")[-1]
-    if arch != "cpu" and backend in ("x64", "arm64"):
-        import warnings
-
-        warnings.warn(f"no {arch} backend available; running on the CPU ({backend})", stacklevel=2)
     _current = Runtime(arch=arch, backend=backend, precision=precision,
                        threads=threads or (os.cpu_count() if backend in ("x64", "arm64") else None))
     return _current

@@ -23,12 +23,24 @@ else:  # pragma: no cover
 
 
 def read_toml(path: str | Path) -> dict[str, Any]:
+    """A TOML file as a dict; a missing, unreadable, non-UTF-8 or malformed file is a :class:`ConfigError`."""
     path = Path(path)
+    if path.is_dir():
+        raise ConfigError(str(path), "(file)", str(path), "is a directory, not a TOML file")
     if not path.is_file():
         raise ConfigError(str(path), "(file)", str(path), "no such file (it does not exist)")
     try:
-        with path.open("rb") as f:
-            return tomllib.load(f)
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise ConfigError(str(path), "(file)", str(path), f"cannot be read: {exc.strerror or exc}") from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = raw[: exc.start].count(b"\n") + 1
+        raise ConfigError(str(path), "(encoding)", raw[exc.start: exc.start + 1],
+                          f"not UTF-8 text (byte {exc.start}, line {line}); TOML files are UTF-8") from None
+    try:
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(str(path), "(syntax)", "", f"not valid TOML: {exc}") from None
 
@@ -46,8 +58,15 @@ def apply_overrides(data: dict[str, Any], overrides: list[str] | None, source: s
     for item in overrides or []:
         if "=" not in item:
             raise ConfigError(source, item, item, "an override must look like key.path=value")
+        try:
+            item.encode("utf-8")
+        except UnicodeEncodeError:
+            raise ConfigError(source, "--set", item.encode("utf-8", "surrogateescape"),
+                              "not UTF-8 text") from None
         key, text = item.split("=", 1)
         parts = key.strip().split(".")
+        if not all(parts):
+            raise ConfigError(source, key, text, "an override key must look like table.key (no empty parts)")
         node: Any = data
         for depth, part in enumerate(parts[:-1]):
             if isinstance(node, list):
@@ -141,6 +160,7 @@ def validate_scenario(data: dict[str, Any], source: str | None = None) -> Scenar
         if err["type"] == "missing":
             raise ConfigError(source, key, None, "required key is missing") from None
         value = _lookup(data, loc) if value is None else value
+        msg = msg.removeprefix("Value error, ")
         raise ConfigError(source, key, value, msg[0].lower() + msg[1:]) from None
 
 

@@ -1,12 +1,14 @@
 """The scenario schema: every key of a scenario file, its type, default, unit and meaning.
 
 Unknown keys are errors (``extra="forbid"``), so a misspelt key never passes silently; non-finite
-numbers are rejected.  The README's "Scenario file" section documents the same keys.
+numbers are rejected.  Types are strict (pydantic ``strict=True``): a number is a TOML integer or
+float (an integer is accepted where a float is expected), never a string or a boolean (``dim = true``
+is an error, not 1D); a whole number is a TOML integer.  The README's "Scenario file" section documents the same keys.
 """
 
 from __future__ import annotations
 
-from typing import Any, Literal
+from typing import Any, Literal, Union, get_args, get_origin
 
 from pydantic import (
     BaseModel,
@@ -21,8 +23,41 @@ from pydantic import (
 from taisph.config.pipeline import PipelineConfig
 
 
+def _takes_bool(annotation: Any) -> bool:
+    """Whether a field of this annotation may hold a boolean (bool itself, Any, or a union with one)."""
+    if annotation is bool or annotation is Any:
+        return True
+    if get_origin(annotation) is Union or type(annotation).__name__ == "UnionType":
+        return any(_takes_bool(a) for a in get_args(annotation))
+    return get_origin(annotation) is dict
+
+
+def _has_bool(value: Any) -> bool:
+    if isinstance(value, bool):
+        return True
+    return isinstance(value, list) and any(_has_bool(v) for v in value)
+
+
+def reject_booleans(model: type[BaseModel], name: str, value: Any) -> Any:
+    """A boolean where a number (or a literal such as ``dim``) is expected is an error: pydantic's strict
+    mode still takes ``True`` for ``Literal[1, 2, 3]`` (``True == 1``)."""
+    field = model.model_fields.get(name)
+    if field is not None and _has_bool(value) and not _takes_bool(field.annotation):
+        raise ValueError("must be a number or a string, not a boolean")
+    return value
+
+
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, validate_assignment=True)
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, validate_assignment=True, strict=True)
+
+    @field_validator("*", mode="before")
+    @classmethod
+    def _no_booleans(cls, value: Any, info) -> Any:
+        return reject_booleans(cls, info.field_name, value)
+
+
+#: most outputs a run may ask for (end_time / output_interval): each is a snapshot file and an XDMF entry
+MAX_OUTPUTS = 100_000
 
 
 class SimulationConfig(_Strict):
@@ -31,7 +66,25 @@ class SimulationConfig(_Strict):
     end_time: PositiveFloat                       # s
     output_interval: PositiveFloat | None = None  # s; default end_time/10
     max_steps: PositiveInt = 10**9
-    seed: int = 1
+    seed: int = Field(1, ge=0, lt=2**62)          # numpy generators take seeds >= 0; int64 in files
+
+    @field_validator("name")
+    @classmethod
+    def _name(cls, name: str) -> str:
+        # the default run directory is runs/<name>: one plain directory name, nothing outside runs/
+        bad = [c for c in name if c in '/\\\0:' or not c.isprintable()]
+        if not name.strip() or name in (".", "..") or bad or len(name.encode("utf-8", "surrogateescape")) > 200:
+            raise ValueError(f"@simulation.name@{name}@must be a plain directory name (no '/', '\\', ':', "
+                             "control characters, '.' or '..'; at most 200 bytes)")
+        return name
+
+    @model_validator(mode="after")
+    def _outputs(self) -> SimulationConfig:
+        if self.output_interval is not None and self.end_time / self.output_interval > MAX_OUTPUTS:
+            n = self.end_time / self.output_interval
+            raise ValueError(f"@simulation.output_interval@{self.output_interval}@asks for {n:.3g} outputs "
+                             f"(end_time {self.end_time} / output_interval); at most {MAX_OUTPUTS:,}")
+        return self
 
 
 class RuntimeConfig(_Strict):
@@ -74,6 +127,9 @@ class IntegratorConfig(_Strict):
     dt_initial: PositiveFloat | None = None
     dt_max: PositiveFloat | None = None
     dt_min: PositiveFloat = 1e-30
+    # a run stops (StateError, state kept) when the stable step falls below dt_collapse x end_time: a step
+    # that small means 10^12 steps to the end, i.e. the state has gone bad (0 switches the check off)
+    dt_collapse: float = Field(1e-12, ge=0.0, lt=1.0)
     reorder_interval: PositiveInt = 25       # steps between memory reorderings of the particles
 
 

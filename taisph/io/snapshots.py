@@ -9,6 +9,7 @@ strings, are stored as variable-length UTF-8 so h5py, ParaView and miluphcuda's 
 
 from __future__ import annotations
 
+import os
 import re
 from collections.abc import Mapping
 from pathlib import Path
@@ -20,6 +21,8 @@ from taisph.errors import RunDirError
 from taisph.io.atomic import atomic_path, is_temp_file
 
 SNAPSHOT_DIR = "snapshots"
+#: damaged snapshots are moved here (``snapshots/damaged/``), out of the run's listing, kept for inspection
+DAMAGED_DIR = "damaged"
 _NAME_RE = re.compile(r"^snap_(\d{5,})\.h5$")
 
 #: dtypes the contract fixes; arrays of another dtype are converted when that is lossless
@@ -171,3 +174,43 @@ def last_snapshot(run_dir: Path | str) -> Path:
     if not snaps:
         raise RunDirError(f"run directory {run_dir} holds no snapshots")
     return snaps[-1]
+
+
+def snapshot_damage(path: Path | str) -> str | None:
+    """Why the snapshot at ``path`` cannot be used (truncated, not HDF5, no ``x``), or ``None`` if it reads.
+
+    Opens the file and reads its metadata and the shape of ``x``: HDF5 detects a truncated file at open
+    (the stored end of file lies beyond the real one).
+    """
+    try:
+        with h5py.File(path, "r") as f:
+            if "x" not in f or not isinstance(f["x"], h5py.Dataset):
+                return "it has no dataset 'x'"
+            f["x"].shape  # noqa: B018 - reads the dataset header
+            dict(f.attrs)
+    except (OSError, KeyError, ValueError, RuntimeError) as exc:
+        return f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else 'unreadable'}"
+    return None
+
+
+def move_damaged_snapshots(run_dir: Path | str) -> list[tuple[Path, Path, str]]:
+    """Move every snapshot of ``run_dir`` that cannot be read into ``snapshots/damaged/``.
+
+    Returns (old path, new path, reason) for each; the run's listing, its XDMF index and ``--resume``
+    then go on without them (the data of a damaged output are lost, the file is kept for inspection).
+    """
+    moved = []
+    for snap in list_snapshots(run_dir):
+        why = snapshot_damage(snap)
+        if why is None:
+            continue
+        target_dir = snap.parent / DAMAGED_DIR
+        target_dir.mkdir(exist_ok=True)
+        target = target_dir / snap.name
+        k = 1
+        while target.exists():
+            target = target_dir / f"{snap.stem}.{k}{snap.suffix}"
+            k += 1
+        os.replace(snap, target)
+        moved.append((snap, target, why))
+    return moved

@@ -59,16 +59,20 @@ def _zero_like(parent: ET.Element, file: str, shape: tuple[int, ...], dtype: np.
 
 
 def _grid(collection: ET.Element, snap: Path) -> None:
-    with h5py.File(snap, "r") as f:
-        if "x" not in f:
-            raise RunDirError(f"snapshot {snap} has no dataset 'x'; cannot index it in XDMF")
-        info = {name: (ds.shape, ds.dtype) for name, ds in f.items() if isinstance(ds, h5py.Dataset)}
-        if "time" in f.attrs:
-            time = float(f.attrs["time"])
-        elif "time" in f:
-            time = float(f["time"][()])
-        else:
-            time = 0.0
+    try:
+        with h5py.File(snap, "r") as f:
+            if "x" not in f:
+                raise RunDirError(f"snapshot {snap} has no dataset 'x'; cannot index it in XDMF")
+            info = {name: (ds.shape, ds.dtype) for name, ds in f.items() if isinstance(ds, h5py.Dataset)}
+            if "time" in f.attrs:
+                time = float(f.attrs["time"])
+            elif "time" in f:
+                time = float(f["time"][()])
+            else:
+                time = 0.0
+    except (OSError, KeyError, ValueError) as exc:
+        raise RunDirError(f"snapshot {snap} cannot be read (damaged or not HDF5): {exc}; "
+                          "'taisph run --resume' moves damaged snapshots to snapshots/damaged/") from None
     file = snap.name
     x_shape, x_dtype = info["x"]
     n = x_shape[0]
