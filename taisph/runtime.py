@@ -112,6 +112,9 @@ def init(arch: str = "cpu", precision: str = "f64", threads: int | None = None,
         raise TaisphError(f"runtime.arch = {arch!r}: must be one of {', '.join(ARCHS)}")
     if precision not in PRECISIONS:
         raise TaisphError(f"runtime.precision = {precision!r}: must be one of {', '.join(PRECISIONS)}")
+    if threads is not None and (isinstance(threads, bool) or not isinstance(threads, int) or threads < 1):
+        raise TaisphError(f"runtime.threads = {threads!r}: must be a whole number >= 1 (leave it out for all "
+                          "cores)")
     if _current is not None:
         if (arch, precision, threads) != (_current.arch, _current.precision, _current.threads):
             if arch == _current.arch and precision == _current.precision and threads is None:
@@ -120,9 +123,6 @@ def init(arch: str = "cpu", precision: str = "f64", threads: int | None = None,
                 f"taichi already initialised as {_current.describe()}; "
                 f"cannot re-initialise as arch={arch}, precision={precision} in the same process")
         return _current
-    if threads is not None and (isinstance(threads, bool) or not isinstance(threads, int) or threads < 1):
-        raise TaisphError(f"runtime.threads = {threads!r}: must be a whole number >= 1 (leave it out for all "
-                          "cores)")
     start, note = resolve_arch(arch)
     if note:
         print(f"taisph: {note}", file=sys.stderr, flush=True)
