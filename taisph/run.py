@@ -7,7 +7,7 @@ Run directory (see the README's "Output" section)::
     RUN_DIR/conserved.csv      time, step, n, mass, momentum, angular momentum, energies per output
     RUN_DIR/checkpoint.h5      the state at the last output (and every ``checkpoint_wall`` seconds)
     RUN_DIR/failed_state.h5    only if the state went bad: the state at that moment
-    RUN_DIR/resume_log.txt     one line per --resume: when, at which t and step, which keys changed
+    RUN_DIR/resume_log.toml    one entry per --resume: when, at which t and step, which keys changed
 
 Every file is written atomically (temporary file, then rename), so a run killed at any moment leaves
 the last good snapshot and checkpoint, and ``taisph run --resume RUN_DIR`` continues from there to the
@@ -36,6 +36,7 @@ from pathlib import Path
 
 import h5py
 import numpy as np
+import tomli_w
 
 from taisph.config import Scenario, load_scenario, scenario_to_toml
 from taisph.config.loader import apply_overrides, parse_value, read_toml, validate_scenario
@@ -66,7 +67,8 @@ RESUME_KEYS = ("simulation.end_time", "simulation.output_interval", "simulation.
 DEFAULT_MAX_PARTICLES = 20_000_000
 
 #: files and folders of a run directory that ``--overwrite`` replaces
-RUN_OUTPUTS = ("snapshots", "checkpoint.h5", "conserved.csv", "failed_state.h5", "scenario.toml", "resume_log.txt",
+RUN_OUTPUTS = ("snapshots", "checkpoint.h5", "conserved.csv", "failed_state.h5", "scenario.toml",
+               "resume_log.toml",
                "fragments", "nbody", "plots", "report.json", "pipeline.json")
 
 _NEIGHBOUR_WIDTH = {1: 16, 2: 48, 3: 112}   # neighbour-list slots per particle (taisph.sph.neighbors)
@@ -531,12 +533,16 @@ class _DeferredStop:
 
 
 def _append_resume_log(run_dir: Path, t: float, step: int, changes) -> None:
-    """One line per resume in ``RUN_DIR/resume_log.txt`` (written atomically, earlier lines kept)."""
-    path = run_dir / "resume_log.txt"
+    """One ``[[resume]]`` table per resume in ``RUN_DIR/resume_log.toml`` (written atomically, earlier
+    entries kept): when (UTC), the run's time and step, and each changed key with its old and new value."""
+    path = run_dir / "resume_log.toml"
     before = path.read_text(encoding="utf-8") if path.is_file() else ""
-    when = datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
-    what = "; ".join(f"{k}: {a} -> {b}" for k, a, b in changes) or "no changes"
-    atomic_write_text(path, before + f"{when} resumed at t = {t!r} s, step {step}: {what}\n")
+    entry = {"when": datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"), "t": float(t), "step": int(step),
+             "changes": {k: {"before": a, "after": b} for k, a, b in changes if a is not None and b is not None}}
+    for k, a, b in changes:   # a value set or removed (None has no TOML form): recorded as text
+        if a is None or b is None:
+            entry["changes"][k] = {"before": str(a), "after": str(b)}
+    atomic_write_text(path, before + "\n" + tomli_w.dumps({"resume": [entry]}))
 
 
 def _limiting_particle(sim, criterion: str) -> int:

@@ -26,6 +26,11 @@ from taisph.run import Runner, check_size, estimate_size
 
 from .helpers import scenario
 
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
 RINGS = scenario("rubber_rings")
 SOD = scenario("sod")
 SMALL = ["setup.spacing=0.4", "simulation.output_interval=0.5", "simulation.end_time=1.0"]
@@ -199,8 +204,10 @@ def test_resume_logs_the_allowed_changes_and_keeps_the_record(tmp_path) -> None:
     after = (out / "scenario.toml").read_text()
     diff = [(a, b) for a, b in zip(before.splitlines(), after.splitlines(), strict=True) if a != b]
     assert diff == [("end_time = 1.0", "end_time = 2.0"), ("output_interval = 0.5", "output_interval = 0.25")]
-    log = (out / "resume_log.txt").read_text()
-    assert "simulation.end_time: 1.0 -> 2.0" in log and "simulation.output_interval: 0.5 -> 0.25" in log
+    log = tomllib.loads((out / "resume_log.toml").read_text())["resume"]
+    assert len(log) == 1 and log[0]["t"] == 1.0
+    assert log[0]["changes"] == {"simulation.end_time": {"before": 1.0, "after": 2.0},
+                                 "simulation.output_interval": {"before": 0.5, "after": 0.25}}
     times = [float(read_snapshot(p)[1]["time"]) for p in list_snapshots(out)]
     assert np.allclose(times, [0.0, 0.5, 1.0, 1.25, 1.5, 1.75, 2.0]), times
 
