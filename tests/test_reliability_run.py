@@ -276,18 +276,18 @@ def test_bad_numbers_on_the_command_line(tmp_path, capsys, args, fragment) -> No
 
 
 def test_ctrl_c_during_start_up_exits_130_in_one_line(tmp_path) -> None:
-    """SIGINT at several moments of start-up (imports, ti.init, set-up, first steps): exit 130, one line,
-    never a traceback, never ignored.  The delays count from the moment the interpreter has started and
-    imported ``taisph`` (measured here: before that no code of ours runs, and Python itself reports a
-    KeyboardInterrupt during its own start-up)."""
-    t0 = time.perf_counter()
-    subprocess.run([sys.executable, "-c", "import taisph"], check=True)
-    startup = time.perf_counter() - t0
-    for delay in (0.05, 0.4, 0.8, 1.2, 1.6):
+    """SIGINT at several moments of start-up (the import of Taichi, ti.init, set-up, first steps): exit
+    130, one line, never a traceback, never ignored.  The delays count from Taichi's banner, which the
+    child prints when it imports Taichi (the moment ``cli.main`` already runs): a fixed delay from the
+    process start lands, on a loaded machine, in the interpreter's own start-up, before any of our code."""
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    for delay in (0.0, 0.3, 0.7, 1.2):
         proc = subprocess.Popen([sys.executable, "-m", "taisph", "run", str(RINGS), "--quiet", "--out",
                                  str(tmp_path / f"r{delay}"), "--set", "setup.spacing=0.2"],
-                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        time.sleep(startup + delay)
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+        first = proc.stdout.readline()          # "[Taichi] version ...": printed by `import taichi`
+        assert first.startswith("[Taichi]"), first
+        time.sleep(delay)
         proc.send_signal(signal.SIGINT)
         out, err = proc.communicate(timeout=300)
         lines = [ln for ln in err.splitlines() if ln.strip() and not ln.startswith("[Taichi]")]
