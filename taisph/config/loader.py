@@ -46,10 +46,13 @@ def read_toml(path: str | Path) -> dict[str, Any]:
 
 
 def parse_value(text: str) -> Any:
-    """A ``--set`` value as TOML (numbers, booleans, strings, arrays); bare words are strings."""
+    """A ``--set`` value as TOML (numbers, booleans, strings, arrays); bare words are strings, except
+    ``True``/``False`` in any case, which are booleans (the schema's types are strict)."""
     try:
         return tomllib.loads(f"v = {text}")["v"]
     except tomllib.TOMLDecodeError:
+        if text.strip().lower() in ("true", "false"):
+            return text.strip().lower() == "true"
         return text
 
 
