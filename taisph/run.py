@@ -37,6 +37,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 import tomli_w
+from rich.live import Live
 
 from taisph.config import Scenario, load_scenario, scenario_to_toml
 from taisph.config.loader import apply_overrides, parse_value, read_toml, validate_scenario
@@ -608,8 +609,6 @@ class _Progress:
 
     def __enter__(self):
         if self.enabled and self.tty:
-            from rich.live import Live
-
             self._live = Live(self._text(), refresh_per_second=4, transient=False)
             self._live.__enter__()
         return self
