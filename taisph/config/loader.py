@@ -23,21 +23,36 @@ else:  # pragma: no cover
 
 
 def read_toml(path: str | Path) -> dict[str, Any]:
+    """A TOML file as a dict; a missing, unreadable, non-UTF-8 or malformed file is a :class:`ConfigError`."""
     path = Path(path)
+    if path.is_dir():
+        raise ConfigError(str(path), "(file)", str(path), "is a directory, not a TOML file")
     if not path.is_file():
         raise ConfigError(str(path), "(file)", str(path), "no such file (it does not exist)")
     try:
-        with path.open("rb") as f:
-            return tomllib.load(f)
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise ConfigError(str(path), "(file)", str(path), f"cannot be read: {exc.strerror or exc}") from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = raw[: exc.start].count(b"\n") + 1
+        raise ConfigError(str(path), "(encoding)", raw[exc.start: exc.start + 1],
+                          f"not UTF-8 text (byte {exc.start}, line {line}); TOML files are UTF-8") from None
+    try:
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(str(path), "(syntax)", "", f"not valid TOML: {exc}") from None
 
 
 def parse_value(text: str) -> Any:
-    """A ``--set`` value as TOML (numbers, booleans, strings, arrays); bare words are strings."""
+    """A ``--set`` value as TOML (numbers, booleans, strings, arrays); bare words are strings, except
+    ``True``/``False`` in any case, which are booleans (the schema's types are strict)."""
     try:
         return tomllib.loads(f"v = {text}")["v"]
     except tomllib.TOMLDecodeError:
+        if text.strip().lower() in ("true", "false"):
+            return text.strip().lower() == "true"
         return text
 
 
@@ -46,8 +61,15 @@ def apply_overrides(data: dict[str, Any], overrides: list[str] | None, source: s
     for item in overrides or []:
         if "=" not in item:
             raise ConfigError(source, item, item, "an override must look like key.path=value")
+        try:
+            item.encode("utf-8")
+        except UnicodeEncodeError:
+            raise ConfigError(source, "--set", item.encode("utf-8", "surrogateescape"),
+                              "not UTF-8 text") from None
         key, text = item.split("=", 1)
         parts = key.strip().split(".")
+        if not all(parts):
+            raise ConfigError(source, key, text, "an override key must look like table.key (no empty parts)")
         node: Any = data
         for depth, part in enumerate(parts[:-1]):
             if isinstance(node, list):
@@ -141,6 +163,7 @@ def validate_scenario(data: dict[str, Any], source: str | None = None) -> Scenar
         if err["type"] == "missing":
             raise ConfigError(source, key, None, "required key is missing") from None
         value = _lookup(data, loc) if value is None else value
+        msg = msg.removeprefix("Value error, ")
         raise ConfigError(source, key, value, msg[0].lower() + msg[1:]) from None
 
 
