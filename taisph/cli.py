@@ -20,6 +20,7 @@ import sys
 from pathlib import Path
 
 from taisph.errors import TaisphError
+from taisph.evolve import cli as evolve_cli
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -45,6 +46,7 @@ def _parser() -> argparse.ArgumentParser:
     m = sub.add_parser("materials", help="table of the material library")
     m.add_argument("names", nargs="*")
     _add_pipeline_parsers(sub)
+    evolve_cli.add_parser(sub)
     return p
 
 
@@ -245,7 +247,7 @@ def cmd_plot(args) -> int:
 
 
 COMMANDS = {"run": cmd_run, "validate": cmd_validate, "materials": cmd_materials, "fragments": cmd_fragments,
-            "pipeline": cmd_pipeline, "plot": cmd_plot}
+            "pipeline": cmd_pipeline, "plot": cmd_plot, "evolve": evolve_cli.cmd_evolve}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -1,0 +1,155 @@
+"""``taisph evolve``: the closed N-body <-> collision loop from the command line.
+
+    taisph evolve SYSTEM.toml [--outcome sph|scaling|merge] [--realisations K] [--workers N]
+                  [--threads-per-worker T] [--scheduler ADDRESS] [--years T] [--out DIR] [--no-compare]
+    taisph evolve --resume RUN_DIR
+
+``--compare`` (default on) runs the same realisations with the cheap models (``scaling`` and ``merge``,
+those not already selected) from the same initial conditions, side by side in the report. The run
+directory holds ``evolve.json`` (the command's settings, so ``--resume`` needs nothing else),
+``system.toml`` (a copy of the input), ``<model>/r<k>/`` (snapshots, ledger), ``collisions/`` (the SPH
+runs), ``report.json``, ``report.txt`` and ``plots/``. Bad input prints one line and exits 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+from rich.console import Console
+from rich.live import Live
+from rich.table import Table
+
+from taisph.errors import ConfigError, RunDirError
+from taisph.evolve.loop import SystemRun, drive, loop_settings, make_systems
+from taisph.evolve.report import ensemble_report, plot_all, write_report
+from taisph.evolve.system import OUTCOME_MODELS, load_evolve_system
+from taisph.io.atomic import atomic_write_text
+
+
+def add_parser(subparsers) -> argparse.ArgumentParser:
+    e = subparsers.add_parser("evolve", help="N-body run of a planetary system with every collision resolved "
+                                             "(sph | scaling | merge), an ensemble of realisations")
+    e.add_argument("system", nargs="?", help="evolve system file (TOML, a composition per body)")
+    e.add_argument("--outcome", help="collision outcome model: sph | scaling | merge (default: the file's, sph)")
+    e.add_argument("--realisations", type=int, help="ensemble size K (default: the file's, 1)")
+    e.add_argument("--workers", type=int, default=2, help="Dask workers of the embedded cluster (default 2)")
+    e.add_argument("--threads-per-worker", type=int, default=1, help="Taichi threads per worker (default 1)")
+    e.add_argument("--scheduler", metavar="ADDRESS", help="connect to this Dask scheduler (tcp://host:8786)")
+    e.add_argument("--arch", default="cpu", help="Taichi backend of the workers (cpu, cuda, ...)")
+    e.add_argument("--years", type=float, help="simulated time (default: the file's [evolve] years)")
+    e.add_argument("--out", help="run directory (default runs/evolve_<system name>)")
+    e.add_argument("--resume", metavar="RUN_DIR", help="continue the run in RUN_DIR from its last snapshots")
+    e.add_argument("--no-compare", dest="compare", action="store_false",
+                   help="do not run the scaling and merge comparisons")
+    e.add_argument("--quiet", action="store_true", help="no progress display")
+    e.set_defaults(compare=True)
+    return e
+
+
+def _progress_table(runs: list[SystemRun], years: float, dashboard: str | None, t0: float) -> Table:
+    title = f"taisph evolve — {time.perf_counter() - t0:.0f} s" + (f" — dashboard {dashboard}" if dashboard else "")
+    t = Table(title=title)
+    for col in ("system", "t [yr]", "of", "bodies", "collisions done", "pending", "state"):
+        t.add_column(col, justify="right")
+    for r in runs:
+        pending = 1 if r.state == "waiting" else 0
+        t.add_row(r.label, f"{r.t_yr:.5g}", f"{years:g}", str(r.sim.N - 1 if r.sim is not None else 0),
+                  str(len(r.ledger)), str(pending), r.state)
+    n_wait = sum(r.state == "waiting" for r in runs)
+    t.caption = (f"systems {len(runs)}, SPH collisions in flight (pending or running) {n_wait}, "
+                 f"done {sum(len(r.ledger) for r in runs)}")
+    return t
+
+
+def _models(outcome: str, compare: bool) -> list[str]:
+    models = [outcome]
+    if compare:
+        models += [m for m in ("scaling", "merge") if m != outcome]
+    return models
+
+
+def _check_args(args) -> None:
+    if args.outcome is not None and args.outcome not in OUTCOME_MODELS:
+        raise ConfigError(None, "--outcome", args.outcome, f"unknown outcome model; one of {', '.join(OUTCOME_MODELS)}")
+    if args.realisations is not None and args.realisations < 1:
+        raise ConfigError(None, "--realisations", args.realisations, "the number of realisations must be >= 1")
+    for key, v in (("--workers", args.workers), ("--threads-per-worker", args.threads_per_worker)):
+        if v is not None and v < 1:
+            raise ConfigError(None, key, v, "must be >= 1")
+    if args.years is not None and not args.years > 0:
+        raise ConfigError(None, "--years", args.years, "must be > 0 (yr)")
+
+
+def cmd_evolve(args) -> int:
+    _check_args(args)
+    if args.resume:
+        out = Path(args.resume)
+        meta_path = out / "evolve.json"
+        if not meta_path.is_file():
+            raise RunDirError(f"{out}: not an evolve run directory (no evolve.json)")
+        meta = json.loads(meta_path.read_text())
+        es = load_evolve_system(out / "system.toml")
+        resume = True
+    else:
+        if not args.system:
+            raise ConfigError(None, "SYSTEM", None, "taisph evolve: give a SYSTEM.toml or --resume RUN_DIR")
+        es = load_evolve_system(args.system)
+        outcome = args.outcome or es.settings.outcome
+        realisations = args.realisations or es.settings.realisations
+        settings = loop_settings(es, args.years)
+        out = Path(args.out) if args.out else Path("runs") / f"evolve_{es.system.name}"
+        if (out / "evolve.json").exists():
+            raise RunDirError(f"{out}: holds an evolve run already; --resume {out} continues it, or choose --out")
+        meta = {"system": es.system.name, "system_file": str(args.system), "outcome": outcome,
+                "models": _models(outcome, args.compare), "realisations": realisations,
+                "years": settings["years"], "settings": settings, "workers": args.workers,
+                "threads_per_worker": args.threads_per_worker, "scheduler": args.scheduler, "arch": args.arch}
+        out.mkdir(parents=True, exist_ok=True)
+        atomic_write_text(out / "system.toml", es.raw_text)
+        atomic_write_text(out / "evolve.json", json.dumps(meta, indent=1))
+        resume = False
+    settings = meta["settings"]
+    runs = make_systems(es, out, meta["models"], meta["realisations"], settings, resume)
+    console = Console(stderr=True)
+    t0 = time.perf_counter()
+    engine = None
+    if "sph" in meta["models"]:
+        engine = _engine(args, meta)
+    try:
+        dashboard = engine.dashboard_link if engine is not None else None
+        if args.quiet:
+            drive(runs, engine, _sph_task(), out / "collisions")
+        else:
+            with Live(_progress_table(runs, meta["years"], dashboard, t0), console=console,
+                      refresh_per_second=2) as live:
+                drive(runs, engine, _sph_task(), out / "collisions",
+                      progress=lambda rs: live.update(_progress_table(rs, meta["years"], dashboard, t0)))
+    finally:
+        if engine is not None:
+            engine.close()
+    hz = tuple(es.system.hz)
+    report = ensemble_report(runs, hz, {k: meta[k] for k in ("system", "outcome", "models", "realisations",
+                                                            "years")} | {"wall_s": time.perf_counter() - t0})
+    write_report(out, report)
+    files = plot_all(runs, report, out)
+    print(open(out / "report.txt").read())
+    print(f"run directory: {out}")
+    for f in files:
+        print(f)
+    failed = [r for r in runs if r.state == "failed"]
+    if failed:
+        for r in failed:
+            print(f"taisph: {r.label} failed: {r.error} (its last snapshot is kept; taisph evolve --resume {out})")
+        return 1
+    return 0
+
+
+def _engine(args, meta):
+    raise ConfigError(None, "--outcome", "sph", "the sph outcome needs taisph.parallel, not in this build yet")
+
+
+def _sph_task():
+    return None
