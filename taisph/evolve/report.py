@@ -201,7 +201,8 @@ def plot_water_hz(report: dict, path: Path) -> Path:
             ax.plot(t, mean / EARTH_OCEAN, color=COLOURS.get(m), lw=2.0, label=f"{m} (mean of {len(series)})")
     ax.set_xlabel("t [yr]")
     ax.set_ylabel("water in the HZ [EO = 1.4e21 kg]")
-    ax.legend()
+    if ax.get_legend_handles_labels()[1]:
+        ax.legend()
     ax.set_title("water in the habitable zone")
     return _save(fig, path)
 

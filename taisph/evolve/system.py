@@ -11,6 +11,8 @@ validated by :func:`taisph.nbody.system.system_from_dict`:
   Giant planets (``kind = "giant"``) need none: they are gas giants whose water is not followed
   (water and core fractions as given, else 0); anything hitting a giant merges into it.
 * ``[evolve]``: the loop's settings (:class:`EvolveSettings`, every key optional).
+* a system without ``seed`` (its own or its preset's) gets ``evolve.seed``: a ``[disk]`` must be the same
+  disk at every load, or ``--resume`` would continue another system.
 
 Layering assumed by the outcome models (``water partition``, see :mod:`taisph.evolve.outcomes`): an iron
 core, a rock mantle, a water (ice) shell outermost; core + water <= 1.
@@ -171,6 +173,9 @@ def load_evolve_system(path: str | Path) -> EvolveSystem:
         elif isinstance(b, dict):
             explicit[str(b.get("name"))] = {"core": None, "index": i, "water": "water_fraction" in b}
     system = system_from_dict(raw, file)
+    if system.seed is None:  # a [disk] without a seed would differ at every load (and on --resume)
+        raw["seed"] = settings.seed
+        system = system_from_dict(raw, file)
 
     composition: dict[str, Composition] = {}
     for body in system.bodies:

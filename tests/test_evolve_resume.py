@@ -1,0 +1,79 @@
+"""``taisph evolve`` killed with SIGKILL mid-run and resumed ends with the same collision list and final water
+as an uninterrupted run (tiny system, ``merge`` outcome, two realisations), bit for bit."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from taisph.cli import main
+
+ROOT = Path(__file__).resolve().parent.parent
+
+# Six embryos on crossing orbits near 1 au. The bodies are given a density of 1e-4 kg/m^3 — radii
+# ~0.004 au, inflated ~100x — ONLY so that this test sees collisions within a few tens of years.
+TINY = """
+name = "tiny"
+[star]
+mass = 1.988409870698051e30
+radius = 6.957e8
+[composition]
+core_fraction = 0.3
+[disk]
+n = 6
+a_min = 0.95
+a_max = 1.05
+spacing = "linear"
+sigma_1au = 30.0
+e_max = 0.15
+inc_max = 0.5
+density = 1.0e-4
+water_steps = [[0.0, 0.0], [1.0, 0.1]]
+[evolve]
+years = 250
+snapshot_every_yr = 5
+"""
+
+ARGS = ["--outcome", "merge", "--realisations", "2", "--no-compare", "--quiet"]
+
+
+def _result(out: Path) -> dict:
+    report = json.loads((out / "report.json").read_text())
+    res = {}
+    for s in report["systems"]:
+        key = f"{s['model']}/r{s['realisation']}"
+        res[key] = {"collisions": [(c["id"], c["time_yr"], c["target"], c["projectile"], c["v_imp_ms"],
+                                    c["angle_deg"]) for c in s["collisions"]],
+                    "water": {n: p["water_kg"] for n, p in s["planets"].items()},
+                    "a": {n: p["a_au"] for n, p in s["planets"].items()},
+                    "t": s["t_yr"], "debris": s["water_in_debris_kg"]}
+    return res
+
+
+def test_sigkill_and_resume_equals_uninterrupted_run(tmp_path):
+    system = tmp_path / "tiny.toml"
+    system.write_text(TINY)
+    straight = tmp_path / "straight"
+    assert main(["evolve", str(system), *ARGS, "--out", str(straight)]) == 0
+    expected = _result(straight)
+    assert sum(len(v["collisions"]) for v in expected.values()) >= 2
+
+    killed = tmp_path / "killed"
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    proc = subprocess.Popen([sys.executable, "-m", "taisph", "evolve", str(system), *ARGS, "--out", str(killed)],
+                            env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    ledger = killed / "merge" / "r0" / "collisions.json"
+    deadline = time.monotonic() + 300
+    while not ledger.exists() and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    assert not (killed / "report.json").exists(), "the run ended before it was killed: make it longer"
+    last = max(int(p.stem) for p in (killed / "merge" / "r1" / "snapshots").glob("*.json"))
+    assert json.loads((killed / "merge" / "r1" / "snapshots" / f"{last:05d}.json").read_text())["t_yr"] < 250
+
+    assert main(["evolve", "--resume", str(killed), "--quiet"]) == 0
+    assert _result(killed) == expected
