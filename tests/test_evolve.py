@@ -150,24 +150,28 @@ def _sim_pair(m1, m2, r1, r2, dx, dv, water=(1e20, 2e20)):
     return sim, bodies
 
 
-@pytest.mark.parametrize("b_over_r", [0.0, 0.8])
-def test_collision_measured_from_the_nbody_state(b_over_r):
-    """Head-on and grazing: v_imp from the energy, angle from the angular momentum (two-body exact)."""
+@pytest.mark.parametrize("b_over_r, factor", [(0.0, 1.0), (0.8, 1.0), (0.6, 3.0)])
+def test_collision_measured_from_the_nbody_state(b_over_r, factor):
+    """Head-on and grazing: v_imp from the energy, angle from the angular momentum (two-body exact); with
+    collision spheres inflated by ``factor`` the speed is the physical contact's and the angle the
+    fraction of the inflated cross-section."""
     m1, m2 = 3e-7, 1e-7  # M_sun
     r1, r2 = 2e-5, 1.5e-5  # au
     R = r1 + r2
     gm = m1 + m2
-    D, v0 = 40 * R, 0.02  # start 40 R apart, approaching at v0 (code units)
-    b = b_over_r * R
-    sim, bodies = _sim_pair(m1, m2, r1, r2, [D, b, 0.0], [-v0, 0.0, 0.0])
+    D, v0 = 40 * factor * R, 0.02  # start 40 search radii apart, approaching at v0 (code units)
+    b = b_over_r * factor * R
+    sim, bodies = _sim_pair(m1, m2, factor * r1, factor * r2, [D, b, 0.0], [-v0, 0.0, 0.0])
     with pytest.raises(rebound.Collision):
         sim.integrate(100.0)
     i, j = colliding_pair(sim)
-    c = measure(sim, i, j, bodies, "x")
+    c = measure(sim, i, j, bodies, "x", factor)
     d0 = math.hypot(D, b)
     v_c = math.sqrt(v0 * v0 + 2 * gm * (1 / R - 1 / d0))
+    v_f = math.sqrt(v0 * v0 + 2 * gm * (1 / (factor * R) - 1 / d0))
     assert c["v_imp"] == pytest.approx(v_c * V_UNIT, rel=1e-9)
-    assert c["angle_deg"] == pytest.approx(math.degrees(math.asin(b * v0 / (R * v_c))), abs=1e-6)
+    assert c["angle_deg"] == pytest.approx(math.degrees(math.asin(b * v0 / (factor * R * v_f))), abs=1e-6)
+    assert c["target"]["radius"] == pytest.approx(r1 * AU, rel=1e-14)
     assert c["v_esc"] == pytest.approx(math.sqrt(2 * gm / R) * V_UNIT, rel=1e-12)
     assert c["target"]["name"] == "A" and c["projectile"]["name"] == "B"
     assert c["target"]["mass"] == pytest.approx(m1 * M_SUN, rel=1e-15)
@@ -249,13 +253,15 @@ def test_body_without_composition_is_one_line_exit_2(tmp_path, capsys):
 
 @pytest.mark.parametrize("args, key", [(["--outcome", "bogus"], "--outcome"), (["--realisations", "-1"],
                                                                                "--realisations"),
-                                       (["--workers", "0"], "--workers")])
+                                       (["--workers", "0"], "--workers"),
+                                       (["--outcome", "merge", "--scheduler", "tcp://127.0.0.1:9"], "scheduler")])
 def test_bad_cli_input_is_one_line_exit_2(tmp_path, capsys, args, key):
     f = tmp_path / "s.toml"
     f.write_text(SYSTEM.format(extra="core_fraction = 0.2"))
     assert main(["evolve", str(f), *args, "--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and key in err[0]
+    assert not (tmp_path / "o").exists()  # nothing started, nothing written
 
 
 def test_bad_evolve_setting_names_the_key(tmp_path):

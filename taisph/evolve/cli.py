@@ -18,15 +18,14 @@ import json
 import time
 from pathlib import Path
 
-from rich.console import Console
-from rich.live import Live
 from rich.table import Table
 
 from taisph.errors import ConfigError, RunDirError
-from taisph.evolve.loop import SystemRun, drive, loop_settings, make_systems
-from taisph.evolve.report import ensemble_report, plot_all, write_report
-from taisph.evolve.system import OUTCOME_MODELS, load_evolve_system
-from taisph.io.atomic import atomic_write_text
+from taisph.evolve.system import OUTCOME_MODELS
+
+# The loop, its report and the Dask engine (taichi, rebound, matplotlib, dask) are imported inside
+# cmd_evolve, as taisph/cli.py does for its commands: ``taisph --version`` and the other commands do not
+# pay for them.
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -35,10 +34,10 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     e.add_argument("system", nargs="?", help="evolve system file (TOML, a composition per body)")
     e.add_argument("--outcome", help="collision outcome model: sph | scaling | merge (default: the file's, sph)")
     e.add_argument("--realisations", type=int, help="ensemble size K (default: the file's, 1)")
-    e.add_argument("--workers", type=int, default=2, help="Dask workers of the embedded cluster (default 2)")
-    e.add_argument("--threads-per-worker", type=int, default=1, help="Taichi threads per worker (default 1)")
+    e.add_argument("--workers", type=int, help="Dask workers of the embedded cluster (default 2)")
+    e.add_argument("--threads-per-worker", type=int, help="Taichi threads per worker (default 1)")
     e.add_argument("--scheduler", metavar="ADDRESS", help="connect to this Dask scheduler (tcp://host:8786)")
-    e.add_argument("--arch", default="cpu", help="Taichi backend of the workers (cpu, cuda, ...)")
+    e.add_argument("--arch", help="Taichi backend of the workers (cpu, cuda, ...)")
     e.add_argument("--years", type=float, help="simulated time (default: the file's [evolve] years)")
     e.add_argument("--out", help="run directory (default runs/evolve_<system name>)")
     e.add_argument("--resume", metavar="RUN_DIR", help="continue the run in RUN_DIR from its last snapshots")
@@ -49,7 +48,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     return e
 
 
-def _progress_table(runs: list[SystemRun], years: float, dashboard: str | None, t0: float) -> Table:
+def _progress_table(runs: list, years: float, dashboard: str | None, t0: float) -> Table:
     title = f"taisph evolve — {time.perf_counter() - t0:.0f} s" + (f" — dashboard {dashboard}" if dashboard else "")
     t = Table(title=title)
     for col in ("system", "t [yr]", "of", "bodies", "collisions done", "pending", "state"):
@@ -84,6 +83,14 @@ def _check_args(args) -> None:
 
 
 def cmd_evolve(args) -> int:
+    from rich.console import Console
+    from rich.live import Live
+
+    from taisph.evolve.loop import drive, loop_settings, make_systems
+    from taisph.evolve.report import ensemble_report, plot_all, write_report
+    from taisph.evolve.system import load_evolve_system
+    from taisph.io.atomic import atomic_write_text
+
     _check_args(args)
     if args.resume:
         out = Path(args.resume)
@@ -105,27 +112,42 @@ def cmd_evolve(args) -> int:
             raise RunDirError(f"{out}: holds an evolve run already; --resume {out} continues it, or choose --out")
         meta = {"system": es.system.name, "system_file": str(args.system), "outcome": outcome,
                 "models": _models(outcome, args.compare), "realisations": realisations,
-                "years": settings["years"], "settings": settings, "workers": args.workers,
-                "threads_per_worker": args.threads_per_worker, "scheduler": args.scheduler, "arch": args.arch}
-        out.mkdir(parents=True, exist_ok=True)
-        atomic_write_text(out / "system.toml", es.raw_text)
-        atomic_write_text(out / "evolve.json", json.dumps(meta, indent=1))
+                "years": settings["years"], "settings": settings, "workers": args.workers or 2,
+                "threads_per_worker": args.threads_per_worker or 1, "scheduler": args.scheduler,
+                "arch": args.arch or "cpu"}
         resume = False
-    settings = meta["settings"]
-    runs = make_systems(es, out, meta["models"], meta["realisations"], settings, resume)
     console = Console(stderr=True)
     t0 = time.perf_counter()
-    engine = None
-    if "sph" in meta["models"]:
-        engine = _engine(args, meta)
+    engine, sph_task = None, None
+    if "sph" in meta["models"] or args.scheduler:  # started first: a bad scheduler leaves no run directory
+        import taisph.parallel as parallel
+
+        sph_task = getattr(parallel, "resolve_sph", None)
+        if sph_task is None and "sph" in meta["models"]:
+            raise ConfigError(None, "--outcome", "sph", "this build's taisph.parallel has no resolve_sph")
+        # --resume takes the engine options of this command line where given, else the run's
+        engine = parallel.Engine(workers=args.workers or meta["workers"],
+                                 threads_per_worker=args.threads_per_worker or meta["threads_per_worker"],
+                                 scheduler=args.scheduler or meta["scheduler"], arch=args.arch or meta["arch"])
+        engine.start()
     try:
+        if not resume:
+            out.mkdir(parents=True, exist_ok=True)
+            atomic_write_text(out / "system.toml", es.raw_text)
+            atomic_write_text(out / "evolve.json", json.dumps(meta, indent=1))
+        runs = make_systems(es, out, meta["models"], meta["realisations"], meta["settings"], resume)
         dashboard = engine.dashboard_link if engine is not None else None
+        if engine is not None:
+            for note in engine.notes:
+                console.print(note)
+            if dashboard:
+                console.print(f"Dask dashboard: {dashboard}")
         if args.quiet:
-            drive(runs, engine, _sph_task(), out / "collisions")
+            drive(runs, engine, sph_task, out / "collisions")
         else:
             with Live(_progress_table(runs, meta["years"], dashboard, t0), console=console,
                       refresh_per_second=2) as live:
-                drive(runs, engine, _sph_task(), out / "collisions",
+                drive(runs, engine, sph_task, out / "collisions",
                       progress=lambda rs: live.update(_progress_table(rs, meta["years"], dashboard, t0)))
     finally:
         if engine is not None:
@@ -146,10 +168,3 @@ def cmd_evolve(args) -> int:
         return 1
     return 0
 
-
-def _engine(args, meta):
-    raise ConfigError(None, "--outcome", "sph", "the sph outcome needs taisph.parallel, not in this build yet")
-
-
-def _sph_task():
-    return None

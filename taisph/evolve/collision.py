@@ -14,6 +14,13 @@ dict (SI units, heliocentric axes):
   geometry (line of centres e_r, relative velocity -v_imp cos(theta) e_r + v_imp sin(theta) e_t in the
   plane of r and v);
 * v_esc = sqrt(2 G (M_t + M_p) / (R_t + R_p)); target = the more massive body.
+* ``radius_factor`` f (``[evolve] radius_factor``, default 1): the N-body particles' radii are f times the
+  bodies' — a numerical choice that multiplies the collision rate by f^2 (no gravitational focusing)
+  down to f (strong focusing). The collision is then measured for the real bodies: the speed at the
+  physical contact (from the energy, so it includes the fall from f R to R), and the impact angle as
+  the same fraction of the cross-section, sin(theta) = b_f / (f R) at the search-sphere contact — so the
+  angles keep the distribution of real impacts (dP = sin 2theta dtheta); the outcome models see the
+  real radii.
 
 :func:`replace_pair` removes the pair and adds the remnants at the centre of mass (position and
 velocity now) plus their relative states; what is not integrated (debris) is returned for the budget,
@@ -70,19 +77,24 @@ def colliding_pair(sim: rebound.Simulation) -> tuple[int, int] | None:
     return int(i), int(j)
 
 
-def contact_state(dx: np.ndarray, dv: np.ndarray, r_sum: float, gm: float) -> dict:
+def contact_state(dx: np.ndarray, dv: np.ndarray, r_sum: float, gm: float, radius_factor: float = 1.0) -> dict:
     """Relative state at contact of a two-body pair now at separation dx, velocity dv (any units, G M = gm).
 
-    Returns v_imp, angle_deg, the contact line of centres ``e_r`` (unit) and the relative velocity
-    ``dv_c`` at contact (see module doc)."""
+    Returns v_imp (at the physical contact r_sum), angle_deg, the contact line of centres ``e_r`` (unit)
+    and the relative velocity ``dv_c`` at contact (see module doc). With ``radius_factor`` f > 1 the
+    N-body search spheres are f times the bodies: the angle is that of the search-sphere contact,
+    sin(theta) = h / (f r_sum v_f) (the same fraction of the cross-section), the speed that of the
+    physical contact."""
     dx, dv = np.asarray(dx, float), np.asarray(dv, float)
     d = float(np.linalg.norm(dx))
     v2 = float(dv @ dv)
     v_imp = math.sqrt(max(v2 + 2.0 * gm * (1.0 / r_sum - 1.0 / d), 0.0))
+    r_search = radius_factor * r_sum
+    v_f = math.sqrt(max(v2 + 2.0 * gm * (1.0 / r_search - 1.0 / d), 0.0))
     h = float(np.linalg.norm(np.cross(dx, dv)))
-    sin_t = min(h / (r_sum * v_imp), 1.0) if v_imp > 0 else 0.0
-    # straight-line rewind to |dx + dv tau| = r_sum (tau <= 0 for an overlap, >= 0 before contact)
-    a, b, cc = v2, 2.0 * float(dx @ dv), d * d - r_sum * r_sum
+    sin_t = min(h / (r_search * v_f), 1.0) if v_f > 0 else 0.0
+    # straight-line rewind to |dx + dv tau| = r_search (tau <= 0 for an overlap, >= 0 before contact)
+    a, b, cc = v2, 2.0 * float(dx @ dv), d * d - r_search * r_search
     disc = b * b - 4 * a * cc
     if a > 0 and disc >= 0:
         tau = (-b - math.sqrt(disc)) / (2 * a)
@@ -98,8 +110,10 @@ def contact_state(dx: np.ndarray, dv: np.ndarray, r_sum: float, gm: float) -> di
     return {"v_imp": v_imp, "angle_deg": math.degrees(math.asin(sin_t)), "e_r": e_r, "dv_c": dv_c}
 
 
-def measure(sim: rebound.Simulation, i: int, j: int, bodies: dict[str, dict], cid: str) -> dict:
-    """The contract's collision dict for particles i, j (``bodies``: name -> {water, core} in kg)."""
+def measure(sim: rebound.Simulation, i: int, j: int, bodies: dict[str, dict], cid: str,
+            radius_factor: float = 1.0) -> dict:
+    """The contract's collision dict for particles i, j (``bodies``: name -> {water, core} in kg); the
+    particles' radii are ``radius_factor`` times the bodies' (module doc)."""
     ps = sim.particles
     a, b = (i, j) if ps[i].m >= ps[j].m else (j, i)
     pt, pp = ps[a], ps[b]
@@ -110,15 +124,15 @@ def measure(sim: rebound.Simulation, i: int, j: int, bodies: dict[str, dict], ci
     v_com = (mt * np.array(pt.vxyz) + mp * np.array(pp.vxyz)) / m - np.array(star.vxyz)
     dx = np.array(pp.xyz) - np.array(pt.xyz)
     dv = np.array(pp.vxyz) - np.array(pt.vxyz)
-    r_sum = pt.r + pp.r
-    cs = contact_state(dx, dv, r_sum, sim.G * m)
+    r_sum = (pt.r + pp.r) / radius_factor
+    cs = contact_state(dx, dv, r_sum, sim.G * m, radius_factor)
     rel_x = {"t": -(mp / m) * r_sum * cs["e_r"], "p": (mt / m) * r_sum * cs["e_r"]}
     rel_v = {"t": -(mp / m) * cs["dv_c"], "p": (mt / m) * cs["dv_c"]}
 
     def body(p: rebound.Particle, key: str) -> dict:
         mass = p.m * M_SUN
         inv = bodies[p.name]
-        return {"name": p.name, "mass": mass, "radius": p.r * AU,
+        return {"name": p.name, "mass": mass, "radius": p.r / radius_factor * AU,
                 "water_fraction": inv["water"] / mass, "core_fraction": inv["core"] / mass,
                 "water_mass": inv["water"], "core_mass": inv["core"],
                 "x": ((x_com + rel_x[key]) * AU).tolist(), "v": ((v_com + rel_v[key]) * V_UNIT).tolist()}
@@ -161,7 +175,7 @@ def _merge_overlapping(remnants: list[dict], g: float) -> list[dict]:
 
 
 def replace_pair(sim: rebound.Simulation, collision: dict, outcome: dict, bodies: dict[str, dict],
-                 g_si: float) -> dict:
+                 g_si: float, radius_factor: float = 1.0) -> dict:
     """Replace the collision's pair in ``sim`` by the outcome's remnants; update ``bodies`` (name ->
     {water, core, kind}). Returns {names, debris: {mass, water, core, momentum}, merged_remnants}."""
     t, p = collision["target"], collision["projectile"]
@@ -178,7 +192,7 @@ def replace_pair(sim: rebound.Simulation, collision: dict, outcome: dict, bodies
     names = []
     for k, r in enumerate(remnants):
         name = t["name"] if k == 0 else (p["name"] if k == 1 else f"{t['name']}.{collision['id']}.{k}")
-        add_particle(sim, name, m=r["mass"] / M_SUN, r=r["radius"] / AU,
+        add_particle(sim, name, m=r["mass"] / M_SUN, r=radius_factor * r["radius"] / AU,
                 x=x_com[0] + r["x"][0] / AU, y=x_com[1] + r["x"][1] / AU, z=x_com[2] + r["x"][2] / AU,
                 vx=v_com[0] + r["v"][0] / V_UNIT, vy=v_com[1] + r["v"][1] / V_UNIT,
                 vz=v_com[2] + r["v"][2] / V_UNIT)

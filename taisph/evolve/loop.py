@@ -243,7 +243,7 @@ class SystemRun:
             self.save_snapshot()
             return
         cid = f"r{self.realisation}-c{len(self.ledger)}"
-        c = measure(self.sim, i, j, self.bodies, cid)
+        c = measure(self.sim, i, j, self.bodies, cid, self.settings["radius_factor"])
         kinds = (self.bodies[c["target"]["name"]].get("kind"), self.bodies[c["projectile"]["name"]].get("kind"))
         giant = "giant" in kinds
         if self.model == "sph" and not giant:
@@ -261,7 +261,7 @@ class SystemRun:
         """Put the outcome of collision ``c`` (default: the pending one) into the simulation."""
         c = c if c is not None else self.pending
         water_before = c["target"]["water_mass"] + c["projectile"]["water_mass"]
-        result = replace_pair(self.sim, c, outcome, self.bodies, G_SI)
+        result = replace_pair(self.sim, c, outcome, self.bodies, G_SI, self.settings["radius_factor"])
         deb = result["debris"]
         for key in ("mass", "water", "core"):
             self.budget["debris"][key] += deb[key]
@@ -290,8 +290,8 @@ class SystemRun:
 # set-up
 
 
-def initial_simulation(es: EvolveSystem, realisation: int, integrator: str, dt_code: float | None
-                       ) -> tuple[rebound.Simulation, dict[str, dict]]:
+def initial_simulation(es: EvolveSystem, realisation: int, integrator: str, dt_code: float | None,
+                       radius_factor: float = 1.0) -> tuple[rebound.Simulation, dict[str, dict]]:
     """The realisation's REBOUND simulation (barycentric) and body inventory (module doc of system)."""
     system = es.system
     if realisation > 0 and es.settings.perturb_deg > 0:
@@ -304,7 +304,8 @@ def initial_simulation(es: EvolveSystem, realisation: int, integrator: str, dt_c
     sim.G = 1.0
     sim.integrator = integrator
     for b in [star, *states]:
-        add_particle(sim, b.name, m=b.m, r=b.r, x=b.x[0], y=b.x[1], z=b.x[2], vx=b.v[0], vy=b.v[1], vz=b.v[2])
+        f = radius_factor if b is not star else 1.0
+        add_particle(sim, b.name, m=b.m, r=f * b.r, x=b.x[0], y=b.x[1], z=b.x[2], vx=b.v[0], vy=b.v[1], vz=b.v[2])
     sim.move_to_com()
     if integrator != "ias15":
         sim.dt = dt_code
@@ -331,7 +332,8 @@ def loop_settings(es: EvolveSystem, years: float | None = None) -> dict:
     every = s.snapshot_every_yr if s.snapshot_every_yr is not None else yrs / 200.0
     return {"years": yrs, "integrator": s.integrator, "dt_code": default_dt_code(es),
             "snapshot_every_yr": min(every, yrs), "r_max_au": s.r_max_au,
-            "min_remnant_fraction": s.min_remnant_fraction, "sph": s.sph.as_dict()}
+            "min_remnant_fraction": s.min_remnant_fraction, "radius_factor": s.radius_factor,
+            "sph": s.sph.as_dict()}
 
 
 def make_systems(es: EvolveSystem, out: Path, models: list[str], realisations: int, settings: dict,
@@ -346,7 +348,8 @@ def make_systems(es: EvolveSystem, out: Path, models: list[str], realisations: i
                 continue
             if resume:
                 raise RunDirError(f"{run.directory}: no snapshot to resume from")
-            run.sim, run.bodies = initial_simulation(es, k, settings["integrator"], settings["dt_code"])
+            run.sim, run.bodies = initial_simulation(es, k, settings["integrator"], settings["dt_code"],
+                                                     settings["radius_factor"])
             run._configure(run.sim)
             run.save_snapshot()
             runs.append(run)

@@ -65,6 +65,9 @@ class EvolveSettings(BaseModel):
     * ``min_remnant_fraction``: remnants lighter than this fraction of the pair's mass go to the debris
       budget (not integrated).
     * ``r_max_au``: bodies farther than this from the star are removed as ejected.
+    * ``radius_factor``: N-body collision spheres this many times the bodies' radii (a numerical choice
+      that speeds up collisions; its effect: :mod:`taisph.evolve.collision`); the collisions themselves
+      are measured and resolved for the real radii.
     * ``[evolve.sph]``: settings of the SPH outcome (:class:`SPHSettings`).
     """
 
@@ -79,6 +82,7 @@ class EvolveSettings(BaseModel):
     perturb_deg: float = 1.0e-3
     min_remnant_fraction: float = 1.0e-3
     r_max_au: float = 100.0
+    radius_factor: float = 1.0
     sph: SPHSettings = SPHSettings()
 
     @model_validator(mode="after")
@@ -93,6 +97,8 @@ class EvolveSettings(BaseModel):
             raise ValueError("realisations: must be >= 1")
         if not (0 <= self.min_remnant_fraction < 0.5):
             raise ValueError("min_remnant_fraction: must be within [0, 0.5)")
+        if not self.radius_factor >= 1.0:
+            raise ValueError("radius_factor: the N-body collision radii are >= 1 times the bodies' radii")
         if not self.perturb_deg >= 0 or not self.r_max_au > 0:
             raise ValueError("perturb_deg must be >= 0 and r_max_au > 0")
         return self
