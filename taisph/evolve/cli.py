@@ -2,6 +2,7 @@
 
     taisph evolve SYSTEM.toml [--outcome sph|scaling|merge] [--realisations K] [--workers N]
                   [--threads-per-worker T] [--scheduler ADDRESS] [--years T] [--out DIR] [--no-compare]
+                  [--collisions-dir DIR]
     taisph evolve --resume RUN_DIR
 
 ``--compare`` (default on) runs the same realisations with the cheap models (``scaling`` and ``merge``,
@@ -40,6 +41,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     e.add_argument("--arch", help="Taichi backend of the workers (cpu, cuda, ...)")
     e.add_argument("--years", type=float, help="simulated time (default: the file's [evolve] years)")
     e.add_argument("--out", help="run directory (default runs/evolve_<system name>)")
+    e.add_argument("--collisions-dir", metavar="DIR",
+                   help="where the SPH collision runs live (default RUN_DIR/collisions); share it between "
+                        "runs to reuse every SPH collision already run with identical inputs")
     e.add_argument("--resume", metavar="RUN_DIR", help="continue the run in RUN_DIR from its last snapshots")
     e.add_argument("--no-compare", dest="compare", action="store_false",
                    help="do not run the scaling and merge comparisons")
@@ -114,7 +118,8 @@ def cmd_evolve(args) -> int:
                 "models": _models(outcome, args.compare), "realisations": realisations,
                 "years": settings["years"], "settings": settings, "workers": args.workers or 2,
                 "threads_per_worker": args.threads_per_worker or 1, "scheduler": args.scheduler,
-                "arch": args.arch or "cpu"}
+                "arch": args.arch or "cpu",
+                "collisions_dir": str(args.collisions_dir) if args.collisions_dir else str(out / "collisions")}
         resume = False
     console = Console(stderr=True)
     t0 = time.perf_counter()
@@ -143,11 +148,11 @@ def cmd_evolve(args) -> int:
             if dashboard:
                 console.print(f"Dask dashboard: {dashboard}")
         if args.quiet:
-            drive(runs, engine, sph_task, out / "collisions")
+            drive(runs, engine, sph_task, Path(meta["collisions_dir"]))
         else:
             with Live(_progress_table(runs, meta["years"], dashboard, t0), console=console,
                       refresh_per_second=2) as live:
-                drive(runs, engine, sph_task, out / "collisions",
+                drive(runs, engine, sph_task, Path(meta["collisions_dir"]),
                       progress=lambda rs: live.update(_progress_table(rs, meta["years"], dashboard, t0)))
     finally:
         if engine is not None:

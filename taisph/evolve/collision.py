@@ -202,6 +202,9 @@ def replace_pair(sim: rebound.Simulation, collision: dict, outcome: dict, bodies
     m_deb = t["mass"] + p["mass"] - m_rem
     w_deb = t["water_mass"] + p["water_mass"] - sum(r["water_mass"] for r in remnants)
     c_deb = t["core_mass"] + p["core_mass"] - sum(r.get("core_mass", 0.0) for r in remnants)
+    # the debris moves with the centre of mass, plus whatever momentum the remnants do not carry in the
+    # pair's frame (an SPH outcome's debris has its own centre-of-mass velocity): total momentum exact
+    p_rem = sum((r["mass"] * np.asarray(r["v"], float) for r in remnants), np.zeros(3))
+    p_deb = (t["mass"] + p["mass"] - m_rem) * v_com * V_UNIT - p_rem
     return {"names": names, "merged_remnants": len(outcome["remnants"]) - len(remnants),
-            "debris": {"mass": m_deb, "water": w_deb, "core": c_deb,
-                       "momentum": (m_deb * v_com * V_UNIT).tolist()}}
+            "debris": {"mass": m_deb, "water": w_deb, "core": c_deb, "momentum": p_deb.tolist()}}
