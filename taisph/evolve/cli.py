@@ -15,6 +15,7 @@ runs), ``report.json``, ``report.txt`` and ``plots/``. Bad input prints one line
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import time
 from pathlib import Path
@@ -126,11 +127,11 @@ def cmd_evolve(args) -> int:
     engine, sph_task = None, None
     if "sph" in meta["models"] or args.scheduler:  # started first: a bad scheduler leaves no run directory
         import taisph.parallel as parallel
+        from taisph.evolve.sph_task import resolve_sph_in_process
 
-        sph_task = getattr(parallel, "resolve_sph", None)
-        if sph_task is None and "sph" in meta["models"]:
-            raise ConfigError(None, "--outcome", "sph", "this build's taisph.parallel has no resolve_sph")
         # --resume takes the engine options of this command line where given, else the run's
+        sph_task = functools.partial(resolve_sph_in_process, arch=args.arch or meta["arch"],
+                                     threads=args.threads_per_worker or meta["threads_per_worker"])
         engine = parallel.Engine(workers=args.workers or meta["workers"],
                                  threads_per_worker=args.threads_per_worker or meta["threads_per_worker"],
                                  scheduler=args.scheduler or meta["scheduler"], arch=args.arch or meta["arch"])
