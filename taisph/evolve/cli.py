@@ -23,7 +23,8 @@ from pathlib import Path
 from rich.table import Table
 
 from taisph.errors import ConfigError, RunDirError
-from taisph.evolve.system import OUTCOME_MODELS
+from taisph.evolve.system import OUTCOME_MODELS, load_evolve_system
+from taisph.io.atomic import atomic_write_text
 
 # The loop, its report and the Dask engine (taichi, rebound, matplotlib, dask) are imported inside
 # cmd_evolve, as taisph/cli.py does for its commands: ``taisph --version`` and the other commands do not
@@ -93,8 +94,6 @@ def cmd_evolve(args) -> int:
 
     from taisph.evolve.loop import drive, loop_settings, make_systems
     from taisph.evolve.report import ensemble_report, plot_all, write_report
-    from taisph.evolve.system import load_evolve_system
-    from taisph.io.atomic import atomic_write_text
 
     _check_args(args)
     if args.resume:
