@@ -144,6 +144,29 @@ def test_worker_killed_during_task_finishes_on_retry_from_checkpoint(engine, tmp
     _assert_same_run(tmp_path / "run", tmp_path / "ref")
 
 
+def _build_a_field_in_the_task(n: int) -> float:
+    """Allocate a Taichi field and run a kernel on it inside a Dask task (the Barnes-Hut tree does this)."""
+    import taichi as ti
+
+    f = ti.field(ti.f64, shape=n)
+
+    @ti.kernel
+    def fill():
+        for i in f:
+            f[i] = 2.0 * i
+
+    fill()
+    return float(f.to_numpy().sum())
+
+
+def test_tasks_may_build_taichi_fields(engine):
+    """Taichi's LLVM backend builds fields only in the thread that called ti.init: the worker plugin must
+    initialise in the task thread, else the first field fails with an assertion and later ones with
+    "FieldsBuilder finalized" (seen with the tree gravity of a collision)."""
+    futures = [engine.submit(_build_a_field_in_the_task, n, key=f"field-{n}") for n in (10, 20, 30, 40)]
+    assert [f.result(timeout=300) for f in futures] == [float(n * (n - 1)) for n in (10, 20, 30, 40)]
+
+
 def test_unreachable_scheduler_is_one_line_error():
     with pytest.raises(SchedulerError) as info:
         with Engine(scheduler="tcp://127.0.0.1:9", connect_timeout=2.0):

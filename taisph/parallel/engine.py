@@ -34,6 +34,8 @@ Errors.  A scheduler address that does not answer within ``connect_timeout`` sec
 
 from __future__ import annotations
 
+import asyncio
+import functools
 import importlib.util
 import logging
 import os
@@ -64,8 +66,11 @@ class TaichiRuntime(WorkerPlugin):
     def __init__(self, arch: str = "cpu", precision: str = "f64", threads: int | None = 1) -> None:
         self.arch, self.precision, self.threads = arch, precision, threads
 
-    def setup(self, worker) -> None:
-        runtime.init(arch=self.arch, precision=self.precision, threads=self.threads)
+    async def setup(self, worker) -> None:
+        # Taichi's LLVM backend builds fields only in the thread that called ti.init, and a worker runs its
+        # tasks in the thread of its (one-thread) default executor: initialise there, not in the event loop.
+        init = functools.partial(runtime.init, arch=self.arch, precision=self.precision, threads=self.threads)
+        await asyncio.wrap_future(worker.executors["default"].submit(init))
 
 
 def _check_positive_int(value, key: str) -> int:
