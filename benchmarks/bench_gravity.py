@@ -1,6 +1,15 @@
 """Benchmark of the self-gravity solvers: tree build and walk time against N, direct summation, accuracy.
 
-    PYTHONPATH=. python benchmarks/bench_gravity.py [--max-n 1e6] [--arch cpu|gpu] [--theta 0.5]
+    PYTHONPATH=. python benchmarks/bench_gravity.py [--max-n 1e6] [--arch cpu|gpu] [--theta 0.6]
+    PYTHONPATH=. python benchmarks/bench_gravity.py --peer [--max-n 1e5] [--out benchmarks/results/gravity_peer.json]
+
+``--peer``: taisph's TreeGravity (its defaults) against pytreegrav (``pip install .[bench]``; Accel,
+method "tree", theta 0.5, quadrupole off, parallel Numba) in one process on identical particles (Plummer
+sphere and uniform ball, N = 1e4, 1e5, 1e6 up to ``--max-n``, kernel softening h = 1.2 mean spacing,
+pytreegrav's softening = support 2h, the same M4 kernel): wall time of both (median of ``--repeat`` calls
+after a warm-up call that compiles, excluded), their ratio, RMS relative force error of both over
+``--targets`` random particles against each code's own exact sum (the two exact sums agree to 1e-13), and
+the time of a refit-only update against a full build.  The machine may be shared: medians, not minima.
 
 Prints one JSON object.  Particles: a uniform-density sphere (random positions, a solid body as taisph
 simulates it), equal masses, kernel softening with h = 1.2 x the mean spacing, G = 1.  Times are the best
@@ -18,14 +27,21 @@ import json
 import math
 import sys
 import time
+from importlib.metadata import version
 
 import numpy as np
+
+try:
+    import pytreegrav  # optional (the `bench` extra): only --peer needs it
+except ImportError:
+    pytreegrav = None
 
 with contextlib.redirect_stdout(sys.stderr):      # Taichi prints its banner on stdout: keep stdout JSON
     import taichi as ti
 
     import taisph.runtime as runtime
     from taisph.gravity import DirectGravity, TreeGravity
+    from taisph.gravity.barnes_hut import GROUP_SIZE, LEAF_SIZE, THETA
     from taisph.gravity.softening import KERNEL, pair
 
 NS = (1_000, 3_000, 10_000, 30_000, 100_000, 300_000, 1_000_000)
@@ -108,7 +124,7 @@ def _crossover(ns, tree_t, direct_t) -> float | None:
 def _measure(n: int, args, rt, rng: np.random.Generator, direct_fit, notes: list) -> dict:
     """One row of the table: tree build/walk times and errors, direct time (measured or extrapolated)."""
     x, m, h, acc, pot = _arrays(n, rng, rt.real)
-    tg = TreeGravity(n, theta=args.theta, G=1.0, leaf_size=args.leaf_size)
+    tg = TreeGravity(n, theta=args.theta, G=1.0, leaf_size=args.leaf_size, group_size=args.group_size)
     rep = args.repeat if n <= 100_000 else 1
     if rep > 1:
         tg.compute(x, m, h, acc, pot)             # warm-up: compiles what this size needs
@@ -143,8 +159,11 @@ def main() -> None:
     ap.add_argument("--max-n", type=float, default=1e6)
     ap.add_argument("--arch", default="cpu", choices=["cpu", "gpu", "cuda", "vulkan", "metal"])
     ap.add_argument("--precision", default="f64", choices=["f64", "f32"])
-    ap.add_argument("--theta", type=float, default=0.5)
-    ap.add_argument("--leaf-size", type=int, default=1)
+    ap.add_argument("--theta", type=float, default=THETA)
+    ap.add_argument("--leaf-size", type=int, default=LEAF_SIZE)
+    ap.add_argument("--group-size", type=int, default=GROUP_SIZE)
+    ap.add_argument("--peer", action="store_true", help="compare with pytreegrav (see the module docstring)")
+    ap.add_argument("--out", default=None, help="also write the JSON to this file")
     ap.add_argument("--direct-max-n", type=float, default=3e4)
     ap.add_argument("--direct-budget", type=float, default=120.0, help="max seconds for direct at 1e5")
     ap.add_argument("--targets", type=int, default=1000)
@@ -152,6 +171,9 @@ def main() -> None:
     args = ap.parse_args()
     with contextlib.redirect_stdout(sys.stderr):
         rt = runtime.init(args.arch, args.precision)
+    if args.peer:
+        _emit(peer(args, rt), args.out)
+        return
     rng = np.random.default_rng(1)
     notes = []
     rows = []
@@ -163,7 +185,8 @@ def main() -> None:
         rows.append(row)
     big = [r for r in rows if r["N"] >= 10_000]
     out = {
-        "device": rt.describe(), "theta": args.theta, "leaf_size": args.leaf_size, "quadrupole": True,
+        "device": rt.describe(), "theta": args.theta, "leaf_size": args.leaf_size,
+        "group_size": args.group_size, "quadrupole": True,
         "ics": "uniform sphere, kernel softening h = 1.2 mean spacing", "rows": rows,
     }
     if len(big) >= 2:
@@ -187,7 +210,97 @@ def main() -> None:
     if any(not r.get("direct_measured", True) for r in rows):
         notes.append("direct_s with direct_measured = false is extrapolated as N^2 from the largest measured N")
     out["notes"] = notes
-    print(json.dumps(out, indent=1))
+    _emit(out, args.out)
+
+
+def _emit(out: dict, path: str | None) -> None:
+    text = json.dumps(out, indent=1)
+    print(text)
+    if path:
+        with open(path, "w") as f:
+            f.write(text + "\n")
+
+
+def plummer_sphere(n: int, rng: np.random.Generator, rmax: float = 20.0) -> np.ndarray:
+    """Plummer (1911) sphere of scale radius 1, M(<r)/M = r^3/(r^2 + 1)^(3/2), truncated at rmax."""
+    X = rng.uniform(1e-6, 1.0, n)
+    r = np.minimum(1.0 / np.sqrt(X ** (-2.0 / 3.0) - 1.0), rmax)
+    u = rng.normal(size=(n, 3))
+    return u / np.linalg.norm(u, axis=1)[:, None] * r[:, None]
+
+
+def _median_time(fn, repeat: int) -> float:
+    ts = []
+    for _ in range(repeat):
+        ti.sync()
+        t0 = time.perf_counter()
+        fn()
+        ti.sync()
+        ts.append(time.perf_counter() - t0)
+    return float(np.median(ts))
+
+
+def _rms_rel(a, a_ref) -> float:
+    return float(np.sqrt(np.mean(np.sum((a - a_ref) ** 2, axis=1) / np.sum(a_ref ** 2, axis=1))))
+
+
+def _peer_row(n: int, ics: str, args) -> dict:
+    """One (N, ICs) row of the pytreegrav comparison."""
+    rep = args.repeat if n <= 100_000 else 1
+    rng = np.random.default_rng(1)
+    xn = plummer_sphere(n, rng) if ics == "plummer" else uniform_sphere(n, rng)
+    m = np.full(n, 1.0 / n)
+    h = np.full(n, 1.2 * (4.0 * math.pi / 3.0 / n) ** (1.0 / 3.0))
+    acc, pot = np.zeros((n, 3)), np.zeros(n)
+    tg = TreeGravity(n, theta=args.theta, G=1.0, leaf_size=args.leaf_size, group_size=args.group_size)
+    tg.build(xn, m, h)
+    tg.walk(acc, pot)                                               # warm-up (compilation)
+    t_tree = _median_time(lambda: (tg.build(xn, m, h), tg.walk(acc, pot)), rep)
+    t_build = _median_time(lambda: tg.build(xn, m, h), rep)
+    t_refit = _median_time(lambda: tg.update(xn, m, h), rep)        # unchanged positions: refits
+    t_walk = _median_time(lambda: tg.walk(acc, pot), rep)
+
+    def ptg(k=n):
+        return pytreegrav.Accel(xn[:k], m[:k], 2 * h[:k], theta=0.5, parallel=True, method="tree")
+
+    ptg(2000)                                                       # warm-up (Numba compilation)
+    t_ptg = _median_time(ptg, rep)
+    a_ptg = ptg()
+    idx = np.sort(rng.choice(n, size=min(args.targets, n), replace=False)).astype(np.int32)
+    a_ref, p_ref = np.zeros((len(idx), 3)), np.zeros(len(idx))
+    _direct_targets(xn, m, h, n, idx, a_ref, p_ref)
+    a_ref_ptg = pytreegrav.AccelTarget(xn[idx], xn, m, 2 * h[idx], 2 * h, method="bruteforce")
+    return {
+        "N": n, "ics": ics, "repeats": rep,
+        "taisph_s": t_tree, "taisph_build_s": t_build, "taisph_refit_s": t_refit,
+        "taisph_walk_s": t_walk, "taisph_rms_force_err": _rms_rel(acc[idx], a_ref),
+        "pytreegrav_s": t_ptg, "pytreegrav_rms_force_err": _rms_rel(a_ptg[idx], a_ref_ptg),
+        "speed_ratio": t_ptg / t_tree, "exact_sums_agree": _rms_rel(a_ref_ptg, a_ref),
+    }
+
+
+def peer(args, rt) -> dict:
+    """taisph TreeGravity (defaults) against pytreegrav at theta = 0.5 on identical particles."""
+    if pytreegrav is None:
+        raise SystemExit("--peer needs pytreegrav: pip install '.[bench]'")
+    rows = []
+    for n in (k for k in (10_000, 100_000, 1_000_000) if k <= args.max_n):
+        for ics in ("plummer", "uniform"):
+            rows.append(_peer_row(n, ics, args))
+            print(json.dumps(rows[-1]), file=sys.stderr, flush=True)
+    return {
+        "device": rt.describe(), "peer": f"pytreegrav {version('pytreegrav')}, theta 0.5, method tree, "
+        "monopole, parallel (Numba threads)",
+        "taisph": {"theta": args.theta, "group_size": args.group_size, "leaf_size": args.leaf_size,
+                   "quadrupole": True},
+        "ics": "Plummer sphere (a = 1, r < 20) and uniform ball (R = 1), equal masses, kernel softening "
+               "h = 1.2 (4 pi / 3 N)^(1/3)",
+        "timing": f"wall clock, median of {args.repeat} calls (1 above N = 1e5) after a warm-up call; "
+                  "shared machine",
+        "speed_ratio": "pytreegrav_s / taisph_s (> 1: taisph faster); taisph_s = build + walk",
+        "rows": rows,
+    }
+
 
 
 if __name__ == "__main__":

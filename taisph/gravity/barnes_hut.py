@@ -1,4 +1,4 @@
-"""TreeGravity: Barnes-Hut self-gravity with a parallel binary radix tree, rebuilt at every call."""
+"""TreeGravity: Barnes-Hut self-gravity with a parallel binary radix tree, a group walk and refit-only updates."""
 
 from __future__ import annotations
 
@@ -10,31 +10,55 @@ import taichi as ti
 from taisph import runtime
 from taisph.errors import ConfigError, TaisphError
 from taisph.gravity import morton, tree
-from taisph.gravity._common import as_output, check_common, prepare_inputs
+from taisph.gravity._common import as_output, check_common, prepare_inputs, resolve_n
+
+THETA = 0.6          # default opening angle (group walk: error <= pytreegrav's at theta = 0.5)
+GROUP_SIZE = 16      # particles per walk group (bucket)
+LEAF_SIZE = 4        # an opened node with at most this many particles is summed pair by pair
+SKIN = 0.5
+REBUILD_INTERVAL = 8
 
 
 class TreeGravity:
     """Softened self-gravity (3-D) by a Barnes & Hut (1986) tree walk with monopole + quadrupole nodes.
 
-    Every :meth:`compute` rebuilds the tree in parallel: bounding box -> 63-bit Morton keys -> parallel
-    sort -> binary radix tree (Karras 2012) -> depth-first row order and skip pointers -> bottom-up refit of
-    mass, centre of mass, bounding box, h_max and second moments; then each particle walks the rows without a
-    stack.
+    :meth:`build` makes the tree in parallel: bounding box -> 63-bit Morton keys -> parallel sort -> binary
+    radix tree (Karras 2012) -> depth-first row order and skip pointers -> bottom-up refit of mass, centre of
+    mass, bounding box, h_max and second moments -> walk groups (buckets: the largest nodes with at most
+    ``group_size`` particles).  :meth:`compute` refits the last tree instead (same topology, nodes recomputed
+    from the new particles) while n is unchanged, no particle moved more than ``skin`` mean spacings since
+    the build and fewer than ``rebuild_interval`` calls passed; see :meth:`update`.
 
-    A node is used as a multipole when |x - com| > l/theta + |com - centre| and x lies outside the node's
-    bounding box inflated by h_i + h_max(node); l is the side of the octree (Morton) cell holding the node,
-    at least its longest bbox side, centre the bbox centre.  ``theta = 0`` opens every node (exact direct
-    summation).  Softening as in :class:`taisph.gravity.DirectGravity`.  Only the first
+    The walk goes once per bucket (Barnes 1990's grouping; pytreegrav and Bonsai do the same): a node is a
+    multipole for the whole bucket when the distance from its com to the bucket's box exceeds
+    l/theta + |com - centre| and the bucket's box is disjoint from the node's box inflated by
+    h_max(bucket) + h_max(node) (kernel softening: every pair beyond 2 h_ij, where the Newtonian multipole is
+    exact in the softening); l is the side of the octree (Morton) cell holding the node, at least its
+    longest bbox side, centre the bbox centre.  An opened node with at most ``leaf_size`` particles is summed
+    pair by pair.  ``theta = 0`` opens every node (exact direct summation); ``group_size = 1`` is the
+    classical per-particle walk.  Softening as in :class:`taisph.gravity.DirectGravity`.  Only the first
     ``n`` entries of the arrays are used; ``capacity`` bounds n and sizes the internal arrays.
+    Defaults (theta, group_size, leaf_size) = (0.6, 16, 4): RMS force error below pytreegrav's at
+    theta = 0.5 on the same particles (benchmarks/README.md).
     """
 
-    def __init__(self, capacity: int, theta: float = 0.5, G: float = 6.674e-11, quadrupole: bool = True,
-                 softening: str = "kernel", eps: float = 0.0, leaf_size: int = 1) -> None:
+    def __init__(self, capacity: int, theta: float = THETA, G: float = 6.674e-11, quadrupole: bool = True,
+                 softening: str = "kernel", eps: float = 0.0, leaf_size: int = LEAF_SIZE,
+                 group_size: int = GROUP_SIZE, skin: float = SKIN, rebuild_interval: int = REBUILD_INTERVAL) -> None:
         self.mode = check_common(capacity, G, softening, eps)
         if not (math.isfinite(theta) and theta >= 0.0):
             raise ConfigError(None, "gravity.theta", theta, "opening angle must be finite and >= 0")
         if not isinstance(leaf_size, (int, np.integer)) or leaf_size < 1:
             raise ConfigError(None, "gravity.leaf_size", leaf_size, "must be an integer >= 1")
+        if not (math.isfinite(skin) and skin >= 0.0):
+            raise ConfigError(None, "gravity.skin", skin, "must be a finite number >= 0")
+        if not isinstance(rebuild_interval, (int, np.integer)) or rebuild_interval < 1:
+            raise ConfigError(None, "gravity.rebuild_interval", rebuild_interval, "must be an integer >= 1")
+        if not isinstance(group_size, (int, np.integer)) or group_size < 1:
+            raise ConfigError(None, "gravity.group_size", group_size, "must be an integer >= 1")
+        self.group_size = int(group_size)
+        self.skin = float(skin)
+        self.rebuild_interval = int(rebuild_interval)
         self.capacity = int(capacity)
         self.theta = float(theta)
         self.G = float(G)
@@ -62,8 +86,16 @@ class TreeGravity:
         self._wnode = ti.ndarray(real, shape=(2 * cap - 1, tree.W_COLS))
         self._wbox = ti.ndarray(real, shape=(2 * cap - 1, 6))
         self._wmom = ti.ndarray(real, shape=(2 * cap - 1, 6))
+        self._bstart = ti.ndarray(ti.i32, shape=(cap,))
+        self._asort = ti.ndarray(real, shape=(cap, 4))
         self._energy = ti.ndarray(real, shape=(1,))
+        self._xref = ti.ndarray(real, shape=(cap, 3))
+        self._disp2 = ti.ndarray(real, shape=(1,))
         self._n: int | None = None
+        self._skin2 = 0.0                  # squared skin length of the current topology
+        self._refits = 0                   # refits since the last full build
+        self.builds = 0                    # counters of full builds and refits (diagnostics, benchmarks)
+        self.refits = 0
         self._last_energy: float | None = 0.0
 
     # -- public ---------------------------------------------------------------------------------------
@@ -73,7 +105,7 @@ class TreeGravity:
 
         x (N,3), m (N,), h (N,) smoothing lengths (ignored, may be None, for ``softening="plummer"``).
         """
-        self.build(x, m, h, n)
+        self.update(x, m, h, n)
         self.walk(acc, pot)
 
     def potential_energy(self) -> float:
@@ -84,10 +116,42 @@ class TreeGravity:
 
     # -- the two stages (separate for benchmarks) ----------------------------------------------------
 
+    def update(self, x, m, h, n: int | None = None) -> bool:
+        """Refit the last tree to new x, m, h if allowed, else :meth:`build`; True when it refitted.
+
+        A refit keeps the topology (sorted order, radix tree, buckets) of the last full build and recomputes
+        every node's mass, com, box, h_max, second moment and opening radius bottom-up from the new
+        particles, so the walk stays a valid Barnes-Hut walk with the same guarantees (opening criterion on
+        the true boxes, softening support, exact pairs) -- only less efficient as boxes grow and overlap.
+        It is taken when n is unchanged, fewer than ``rebuild_interval - 1`` refits followed the last build,
+        and no particle moved more than the skin (``skin`` x the mean spacing l_root n^(-1/3) of the last
+        build, l_root the longest side of its bounding box) from its position at that build.
+        """
+        n_new = resolve_n(self.capacity, x, n)
+        if (self._n is None or n_new != self._n or n_new < 2 or self._refits + 1 >= self.rebuild_interval):
+            self.build(x, m, h, n)
+            return False
+        n, x, m, h = prepare_inputs(self.capacity, self.mode, x, m, h, n)
+        tree.regather_kernel(x, m, h, n, self.mode, self._perm, self._pre, self._counter, self._xref, self._xs,
+                             self._ms, self._hs, self._wnode, self._wbox, self._wmom, self._disp2)
+        if float(self._disp2.to_numpy()[0]) > self._skin2:
+            self.build(x, m, h, n)
+            return False
+        tree.refit_kernel(n, self._child, self._parent, self._counter, self._plen, self._bb, self._pre,
+                          self._inv_theta(), self._wnode, self._wbox, self._wmom)
+        self._refits += 1
+        self.refits += 1
+        return True
+
+    def _inv_theta(self) -> float:
+        return 1.0 / self.theta if self.theta > 0.0 else 1e30
+
     def build(self, x, m, h, n: int | None = None) -> int:
-        """Build the tree of the first n particles; return n."""
+        """Build the tree of the first n particles from scratch; return n."""
         n, x, m, h = prepare_inputs(self.capacity, self.mode, x, m, h, n)
         self._n = n
+        self._refits = 0
+        self.builds += 1
         if n == 0:
             return n
         morton.bbox_kernel(x, n, self._bb)
@@ -100,9 +164,14 @@ class TreeGravity:
         tree.order_kernel(n, self._child, self._rng, self._parent, self._xs, self._ms, self._hs, self._pre,
                           self._skip, self._lo_row, self._wnode, self._wbox, self._wmom)
         if n > 1:
-            inv_theta = 1.0 / self.theta if self.theta > 0.0 else 1e30
             tree.refit_kernel(n, self._child, self._parent, self._counter, self._plen, self._bb, self._pre,
-                              inv_theta, self._wnode, self._wbox, self._wmom)
+                              self._inv_theta(), self._wnode, self._wbox, self._wmom)
+        tree.bucket_kernel(n, self.group_size, self._rng, self._parent, self._pre, self._bstart)
+        if self.rebuild_interval > 1 and n > 1:
+            tree.copy_positions_kernel(n, self._xs, self._xref)
+            bb = self._bb.to_numpy()
+            spacing = float(np.max(bb[3:] - bb[:3])) / n ** (1.0 / 3.0)
+            self._skin2 = (self.skin * spacing) ** 2
         return n
 
     def walk(self, acc, pot) -> None:
@@ -116,9 +185,9 @@ class TreeGravity:
         self._last_energy = None
         if n == 0:
             return
-        tree.walk_kernel(n, self._xs, self._ms, self._hs, self._pre, self._skip, self._lo_row, self._wnode,
+        tree.walk_kernel(n, self._xs, self._ms, self._hs, self._bstart, self._skip, self._lo_row, self._wnode,
                          self._wbox, self._wmom, self._perm, self.G, self.eps ** 2, self.leaf_size, self.mode,
-                         self.quadrupole, acc, pot, self._energy)
+                         self.quadrupole, self._asort, acc, pot, self._energy)
 
     # -- inspection ------------------------------------------------------------------------------------
 

@@ -277,68 +277,156 @@ def _multipole(r, mass, mom, eps2, quad: ti.template()):
 
 
 @ti.kernel
+def bucket_kernel(n: ti.i32, leaf_size: ti.i32, rng: ti.types.ndarray(), parent: ti.types.ndarray(),
+                  pre: ti.types.ndarray(), bstart: ti.types.ndarray()):
+    """Walk groups (buckets): the largest nodes with at most ``leaf_size`` particles.
+
+    bstart[k] = DFS row of the bucket whose first sorted particle is k, else -1.  The buckets are the nodes
+    v with count(v) <= leaf_size < count(parent(v)) (or v the root); they partition the sorted particles.
+    """
+    for k in range(n):
+        bstart[k] = -1
+    for v in range(2 * n - 1):
+        lo = 0
+        cnt = 1
+        if v < n - 1:
+            lo = rng[v, 0]
+            cnt = rng[v, 1] - rng[v, 0] + 1
+        else:
+            lo = v - (n - 1)
+        if cnt <= leaf_size:
+            pc = n + leaf_size                       # the root has no parent: count "above" any bucket
+            p = parent[v]
+            if p >= 0:
+                pc = rng[p, 1] - rng[p, 0] + 1
+            if pc > leaf_size:
+                bstart[lo] = pre[v]
+
+
+@ti.kernel
+def regather_kernel(x: ti.types.ndarray(), m: ti.types.ndarray(), h: ti.types.ndarray(), n: ti.i32,
+                    mode: ti.template(), perm: ti.types.ndarray(), pre: ti.types.ndarray(),
+                    counter: ti.types.ndarray(), xref: ti.types.ndarray(), xs: ti.types.ndarray(),
+                    ms: ti.types.ndarray(), hs: ti.types.ndarray(), wnode: ti.types.ndarray(),
+                    wbox: ti.types.ndarray(), wmom: ti.types.ndarray(), disp2: ti.types.ndarray()):
+    """Refit on the old topology, first half: gather the new x, m, h into the old sorted order and into the
+    leaf rows, reset the climb counters, and disp2[0] = max_k |x_k - xref_k|^2 (displacement since the build).
+    """
+    for i in range(n - 1):
+        counter[i] = 0
+    disp2[0] = 0.0
+    nblk = (n + 255) // 256
+    for b in range(nblk):
+        dmax = 0.0
+        for k in range(b * 256, ti.min(n, (b + 1) * 256)):
+            j = perm[k]
+            row = pre[n - 1 + k]
+            d2 = 0.0
+            for d in ti.static(range(3)):
+                xs[k, d] = x[j, d]
+                wnode[row, W_COM + d] = x[j, d]
+                wbox[row, d] = x[j, d]
+                wbox[row, 3 + d] = x[j, d]
+                d2 += (x[j, d] - xref[k, d]) ** 2
+            dmax = ti.max(dmax, d2)
+            ms[k] = m[j]
+            wnode[row, W_MASS] = m[j]
+            if ti.static(mode == KERNEL):
+                hs[k] = h[j]
+                wnode[row, W_HMAX] = h[j]
+            for q in ti.static(range(6)):
+                wmom[row, q] = 0.0
+        ti.atomic_max(disp2[0], dmax)
+
+
+@ti.kernel
+def copy_positions_kernel(n: ti.i32, xs: ti.types.ndarray(), xref: ti.types.ndarray()):
+    """xref = xs: the sorted positions of the last full build (reference of the refit displacement)."""
+    for k, d in ti.ndrange(n, 3):
+        xref[k, d] = xs[k, d]
+
+
+@ti.kernel
 def walk_kernel(n: ti.i32, xs: ti.types.ndarray(), ms: ti.types.ndarray(), hs: ti.types.ndarray(),
-                pre: ti.types.ndarray(), skip: ti.types.ndarray(), lo_row: ti.types.ndarray(),
+                bstart: ti.types.ndarray(), skip: ti.types.ndarray(), lo_row: ti.types.ndarray(),
                 wnode: ti.types.ndarray(), wbox: ti.types.ndarray(), wmom: ti.types.ndarray(),
                 perm: ti.types.ndarray(), G: float, eps2: float, leaf_size: ti.i32, mode: ti.template(),
-                quad: ti.template(), acc: ti.types.ndarray(), pot: ti.types.ndarray(),
-                energy: ti.types.ndarray()):
-    """Stackless depth-first walk per particle over the DFS rows, particles in Morton order.
+                quad: ti.template(), asort: ti.types.ndarray(), acc: ti.types.ndarray(),
+                pot: ti.types.ndarray(), energy: ti.types.ndarray()):
+    """Group walk: one stackless depth-first walk over the DFS rows per bucket, applied to all its particles.
 
-    A node is accepted as a multipole when |x - com| > l/theta + |com - centre| *and* x lies outside the
-    node's box inflated by h_i + h_max(node) (kernel softening: then every pair is beyond 2 h_ij and the
-    Newtonian multipole is exact in the softening).  An opened node with at most ``leaf_size`` particles is
-    summed directly.  The self pair is left out.
+    For a bucket B (box [b_lo, b_hi], largest smoothing length h_B) a node is accepted as a multipole for
+    every particle of B when the distance from the node's com to the box exceeds r_open = l/theta +
+    |com - centre| (so it does for each particle: the per-particle Barnes-Hut criterion holds a fortiori)
+    *and* the box is disjoint from the node's box inflated by h_B + h_max(node) (kernel softening: every pair
+    is then beyond 2 h_ij, where the Newtonian multipole is exact in the softening).  An opened node with at
+    most ``leaf_size`` particles is summed pair by pair (softened), self pair left out.  Each bucket
+    accumulates into its own rows of ``asort`` (sorted order, columns a_x a_y a_z phi) without atomics; a
+    bucket's result does not depend on the others or on the thread count (bit-reproducible).  With
+    ``leaf_size = 1`` every bucket is one particle: the classical per-particle walk.
     """
     end = 2 * n - 1
-    for i in range(n):
-        xi = ti.Vector([xs[i, 0], xs[i, 1], xs[i, 2]])
-        hi = hs[i]
-        me = pre[n - 1 + i]
-        a = ti.Vector([0.0, 0.0, 0.0])
-        phi = 0.0
-        cur = 0
-        while cur < end:
-            nxt = skip[cur]
-            r = xi - ti.Vector([wnode[cur, W_COM], wnode[cur, W_COM + 1], wnode[cur, W_COM + 2]])
-            r2 = r.dot(r)
-            if nxt == cur + 1:
-                if cur != me:
-                    f, p = pair(r2, hi, wnode[cur, W_HMAX], eps2, mode)
-                    mj = wnode[cur, W_MASS]
-                    a -= mj * f * r
-                    phi += mj * p
-                cur = nxt
-            else:
-                accept = r2 > wnode[cur, W_ROPEN2]
+    for k in range(n):
+        br = bstart[k]
+        if br >= 0:
+            cnt_b = (skip[br] - br + 1) // 2
+            lo = k
+            hi = k + cnt_b
+            sup_b = 0.0
+            if ti.static(mode == KERNEL):
+                sup_b = wnode[br, W_HMAX]
+            blo = ti.Vector([wbox[br, 0], wbox[br, 1], wbox[br, 2]])
+            bhi = ti.Vector([wbox[br, 3], wbox[br, 4], wbox[br, 5]])
+            for i in range(lo, hi):
+                for c in ti.static(range(4)):
+                    asort[i, c] = 0.0
+            cur = 0
+            while cur < end:
+                nxt = skip[cur]
+                cnt = (nxt - cur + 1) // 2
+                com = ti.Vector([wnode[cur, W_COM], wnode[cur, W_COM + 1], wnode[cur, W_COM + 2]])
+                accept = False
+                if cnt > 1:
+                    gap = ti.max(blo - com, 0.0) + ti.max(com - bhi, 0.0)
+                    if gap.dot(gap) > wnode[cur, W_ROPEN2]:
+                        sup = sup_b
+                        if ti.static(mode == KERNEL):
+                            sup += wnode[cur, W_HMAX]
+                        for d in ti.static(range(3)):
+                            if blo[d] > wbox[cur, 3 + d] + sup or bhi[d] < wbox[cur, d] - sup:
+                                accept = True
                 if accept:
-                    sup = 0.0
-                    if ti.static(mode == KERNEL):
-                        sup = hi + wnode[cur, W_HMAX]
-                    inside = True
-                    for d in ti.static(range(3)):
-                        if xi[d] < wbox[cur, d] - sup or xi[d] > wbox[cur, 3 + d] + sup:
-                            inside = False
-                    accept = not inside
-                if accept:
+                    mass = wnode[cur, W_MASS]
                     mom = ti.Vector([wmom[cur, q] for q in ti.static(range(6))])
-                    g, p = _multipole(r, wnode[cur, W_MASS], mom, eps2, quad)
-                    a += g
-                    phi += p
+                    for i in range(lo, hi):
+                        r = ti.Vector([xs[i, 0], xs[i, 1], xs[i, 2]]) - com
+                        g, p = _multipole(r, mass, mom, eps2, quad)
+                        for d in ti.static(range(3)):
+                            asort[i, d] = asort[i, d] + g[d]
+                        asort[i, 3] = asort[i, 3] + p
                     cur = nxt
-                elif nxt - cur <= 2 * leaf_size - 1:
-                    lo = lo_row[cur]
-                    for j in range(lo, lo + (nxt - cur + 1) // 2):
-                        if j != i:
-                            dx = xi - ti.Vector([xs[j, 0], xs[j, 1], xs[j, 2]])
-                            f, p = pair(dx.dot(dx), hi, hs[j], eps2, mode)
-                            a -= ms[j] * f * dx
-                            phi += ms[j] * p
+                elif cnt <= leaf_size:
+                    jlo = lo_row[cur]
+                    for i in range(lo, hi):
+                        xi = ti.Vector([xs[i, 0], xs[i, 1], xs[i, 2]])
+                        hi_i = hs[i]
+                        a = ti.Vector([0.0, 0.0, 0.0])
+                        phi = 0.0
+                        for j in range(jlo, jlo + cnt):
+                            if j != i:
+                                dx = xi - ti.Vector([xs[j, 0], xs[j, 1], xs[j, 2]])
+                                f, p = pair(dx.dot(dx), hi_i, hs[j], eps2, mode)
+                                a -= ms[j] * f * dx
+                                phi += ms[j] * p
+                        for d in ti.static(range(3)):
+                            asort[i, d] = asort[i, d] + a[d]
+                        asort[i, 3] = asort[i, 3] + phi
                     cur = nxt
                 else:
                     cur += 1
+    for i in range(n):
         o = perm[i]
         for d in ti.static(range(3)):
-            acc[o, d] = G * a[d]
-        pot[o] = G * phi
-        ti.atomic_add(energy[0], 0.5 * G * ms[i] * phi)
+            acc[o, d] = G * asort[i, d]
+        pot[o] = G * asort[i, 3]
+        ti.atomic_add(energy[0], 0.5 * G * ms[i] * asort[i, 3])
