@@ -80,7 +80,7 @@ class IntegratorConfig(_Strict):
 class GravityConfig(_Strict):
     enabled: bool = False
     method: Literal["tree", "direct"] = "tree"
-    theta: float = Field(0.5, gt=0.0, le=1.5)
+    theta: float = Field(0.6, gt=0.0, le=1.5)    # group walk: RMS force error <= pytreegrav at 0.5
     quadrupole: bool = True
     G: PositiveFloat = 6.674e-11
     softening: Literal["kernel", "plummer"] = "kernel"
