@@ -1,11 +1,10 @@
 """The ``sph`` outcome as a Dask task that runs :func:`taisph.parallel.resolve_sph` in a child process.
 
-Why a child process: a Dask worker runs its tasks in a thread of its thread pool, not in the process's
-main thread, and Taichi's LLVM backend (1.7.4, CPU) refuses to build fields from any thread but the one
-that initialised it (``llvm_context.cpp: add_struct_module: Assertion failure: std::this_thread::get_id()
-== main_thread_id_``, then "FieldsBuilder finalized" on the retry; seen here with the Barnes-Hut tree's
-lazily allocated sort buffers). In a child process the SPH run owns the main thread; the worker thread
-only waits. The cost is one Python start and Taichi initialisation per collision (kernels come from
+Why a child process: each collision's Taichi fields, kernels and memory are released when it ends, and a
+crash in the SPH run (an LLVM assertion, running out of memory) takes down only the child, not the worker.
+(Taichi's CPU backend builds fields only in the thread that called ``ti.init``; the worker plugin of
+:class:`taisph.parallel.Engine` initialises in the task thread, so tasks may also run Taichi directly.)
+The cost is one Python start and Taichi initialisation per collision (kernels come from
 Taichi's offline cache after the first). The child writes the outcome as JSON (atomically); a failed
 child raises, so Dask retries the task, and ``resolve_sph`` resumes a half-run collision from its
 checkpoint.
