@@ -90,7 +90,7 @@ def test_same_force_twice_bit_identical(rng):
 
 def test_refit_on_unchanged_positions_equals_fresh_build(rng):
     x, m, h = _random_set(rng, 3000)
-    tg = TreeGravity(len(x), G=1.0)
+    tg = TreeGravity(len(x), G=1.0, rebuild_interval=8)
     a1, p1 = _solve(tg, x, m, h)
     a2, p2 = _solve(tg, x, m, h)
     assert (tg.builds, tg.refits) == (1, 1)
@@ -113,7 +113,7 @@ def test_refit_within_skin_keeps_accuracy(ics):
     x = plummer_sphere(n, rng) if ics == "plummer" else uniform_ball(n, rng)
     m = np.full(n, 1.0 / n)
     h = np.full(n, 1.2 * _spacing(n))
-    tg = TreeGravity(n, theta=THETA, G=1.0)
+    tg = TreeGravity(n, theta=THETA, G=1.0, rebuild_interval=8)
     _solve(tg, x, m, h)
     skin = math.sqrt(tg._skin2)
     d = rng.normal(size=(n, 3))

@@ -16,7 +16,12 @@ THETA = 0.6          # default opening angle (group walk: error <= pytreegrav's 
 GROUP_SIZE = 16      # particles per walk group (bucket)
 LEAF_SIZE = 4        # an opened node with at most this many particles is summed pair by pair
 SKIN = 0.5
-REBUILD_INTERVAL = 8
+# A fresh build at every call by default: a refit keeps the accuracy bound, but the forces then depend on
+# when the tree was last built, which a run resumed from its checkpoint does not reproduce (a resumed
+# self-gravitating run differed from the straight one at the 1e-3 level of the energy error). Runs that do
+# not need bit-exact restarts may pass rebuild_interval > 1 (e.g. 8: the build is 1-10 % of a force
+# evaluation, a refit a third of that).
+REBUILD_INTERVAL = 1
 
 
 class TreeGravity:
