@@ -144,7 +144,7 @@ def cmd_evolve(args) -> int:
         dashboard = engine.dashboard_link if engine is not None else None
         if engine is not None:
             for note in engine.notes:
-                console.print(note)
+                console.print(note, markup=False)   # the note names an extra: taisph[dashboard]
             if dashboard:
                 console.print(f"Dask dashboard: {dashboard}")
         if args.quiet:
