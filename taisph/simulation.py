@@ -139,7 +139,7 @@ class Simulation:
             raise ConfigError(self.source, "gravity.enabled", True, "self-gravity needs simulation.dim = 3")
         kw = dict(G=g.G, softening=g.softening, eps=g.eps)
         if g.method == "tree":
-            kw.update(theta=g.theta, quadrupole=g.quadrupole)
+            kw.update(theta=g.theta, quadrupole=g.quadrupole, rebuild_interval=g.rebuild_interval)
         return gravity_solver(g.method, self.n, **kw)
 
     def _make_point_masses(self):

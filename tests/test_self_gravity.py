@@ -90,3 +90,25 @@ def test_two_bodies_merge() -> None:
     assert abs(c["e_total"] - c0["e_total"]) < 1e-4 * abs(c0["e_grav"])
     v_contact = np.sqrt(2.0 * G * 2.0 * m1 * (1.0 / (2.0 * R) - 1.0 / s0))
     assert np.linalg.norm([c["px"], c["py"], c["pz"]]) < 5e-3 * m1 * v_contact
+
+
+def test_rebuild_interval_refits_between_builds() -> None:
+    """``gravity.rebuild_interval = 4``: three refits follow each full build (none is forced by the skin:
+    the bodies barely move in 250 s), and the fall agrees with the run that builds at every evaluation to
+    well within the tree's force error (refitted boxes are as valid as built ones; the two walks differ
+    only in which nodes they accept)."""
+    falls = {}
+    for interval in (1, 4):
+        sim = Simulation.from_file(scenario("gravity_merge"), overrides=[
+            "setup.spacing=83333.3", f"bodies.0.center.0={-1.5 * R}", f"bodies.1.center.0={1.5 * R}",
+            f"gravity.rebuild_interval={interval}"])
+        assert sim.gravity.rebuild_interval == interval
+        s0 = _separation(sim)[0]
+        sim.advance_to(250.0)
+        falls[interval] = s0 - _separation(sim)[0]
+        calls = sim.gravity.builds + sim.gravity.refits
+        if interval == 1:
+            assert sim.gravity.refits == 0
+        else:
+            assert sim.gravity.refits > 0 and sim.gravity.builds == -(-calls // interval)
+    assert falls[4] == pytest.approx(falls[1], rel=1e-4)

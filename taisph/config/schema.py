@@ -138,6 +138,10 @@ class GravityConfig(_Strict):
     method: Literal["tree", "direct"] = "tree"
     theta: float = Field(0.6, gt=0.0, le=1.5)    # group walk: RMS force error <= pytreegrav at 0.5
     quadrupole: bool = True
+    # full tree build every this many force evaluations, refits in between (skin-checked); > 1 is faster,
+    # but a run resumed from a checkpoint rebuilds at once and then differs from the straight run at
+    # round-off level (README)
+    rebuild_interval: PositiveInt = 1
     G: PositiveFloat = 6.674e-11
     softening: Literal["kernel", "plummer"] = "kernel"
     eps: float = Field(0.0, ge=0.0)
