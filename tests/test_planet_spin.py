@@ -56,8 +56,18 @@ def test_spinning_planet_profile_and_particles(table_cache):
     assert s.max() < prof.equatorial_radius and np.abs(x[:, 2]).max() < prof.polar_radius
     assert s.max() > 0.9 * prof.equatorial_radius and np.abs(x[:, 2]).max() > 0.9 * prof.polar_radius
     assert np.quantile(s, 0.99) > np.quantile(np.abs(x[:, 2]), 0.99) * 1.05
-    # equal masses as WoMa places them (per-shell masses M_s / N_s: measured rms 1.4 %)
-    assert np.std(body.m) / body.m.mean() < 0.03
+    # the flattening of a centrally condensed spinning body (Darwin-Radau, first order in f): with
+    # C = I/(M R_eq²) and q = Ω² R_eq³/(G M), C = 2/3 (1 - 2/5 sqrt(5q/(2f) - 1)).  At f ≈ 0.2 the first order
+    # overestimates f: by 18 % for the Maclaurin spheroid of f = 0.2 (exact figure against 5q/4).  Measured
+    # f = 0.202 = 0.82 f_DR; WoMa's uncorrected spheroid potential gave 0.097 = 0.40 f_DR (taisph.setup.spheroids)
+    f = 1 - prof.polar_radius / prof.equatorial_radius
+    q = (2 * math.pi / PERIOD) ** 2 * prof.equatorial_radius**3 / (6.674e-11 * prof.mass)
+    c = prof.moment_of_inertia / (prof.mass * prof.equatorial_radius**2)
+    f_dr = 2.5 * q / (1 + 6.25 * (1 - 1.5 * c) ** 2)
+    print(f"f {f:.4f}  f_DR {f_dr:.4f}  q {q:.4f}  C {c:.4f}")
+    assert 0.7 < f / f_dr < 1.0
+    # equal masses (taisph's recount of WoMa's spheroidal shells; WoMa's own had rms 1.4 %), n as asked
+    assert np.ptp(body.m) == 0.0 and body.n == pytest.approx(2000, rel=0.01)
     # rigid rotation about z, and L = I Ω as WoMa's profile's to the placement's error (measured -0.6 %)
     omega = 2 * math.pi / PERIOD
     np.testing.assert_allclose(body.v, np.cross([0.0, 0.0, omega], x), rtol=0, atol=1e-9 * omega * R)
@@ -121,17 +131,12 @@ def _shape(a):
 
 def test_spinning_planet_stays_near_equilibrium(table_cache, tmp_path):
     """Three sound-crossing times 2R/c̄ of a 1000-particle planet spun at 4 h (no relaxation): L_z is kept,
-    the central density and the equatorial extent (90 % mass quantile of the cylindrical radius) drift
-    little, and the body stays oblate.
-
-    Open issue (measured, 2026-12-21): the body goes on flattening: the polar extent (90 % quantile of |z|)
-    shrinks by 10.5 % and the equatorial one grows by 4.1 % in 3 t_cross, where the same planet without
-    spin drifts by -0.8 % and -0.7 %.  WoMa's profile has flattening 1 - R_po/R_eq = 0.097 at
-    m = Ω² R_eq³ / (G M) = 0.215, the Roche (point-mass) value m/2, while the Darwin-Radau relation for its
-    moment of inertia (C = I/(M R²) ≈ 0.37) gives f ≈ 0.2; the SPH body moves that way.  Cause (checked):
-    WoMa 1.5.0's spheroid potential interpolates the polar radii on a decreasing density array (module
-    docstring of taisph.setup.planet).  The polar bound below is therefore the measured drift with a
-    margin, not the 5 % an equilibrium would give."""
+    and the central density, the equatorial and the polar extent (90 % mass quantiles of the cylindrical
+    radius and of |z|) drift little, as the same planet's do without spin (measured -0.8 % and -0.7 % for
+    the extents: SEAGen's unrelaxed shells settling).  Measured with spin: +0.2 %, -1.1 %, ρ_c +1.7 %;
+    bound 3 %.  With WoMa's uncorrected spheroid potential (taisph.setup.spheroids) the profile was that
+    of a point-mass (Roche) body, flattening 0.097 instead of 0.202, and the SPH body went on flattening:
+    polar extent -10.5 %, equatorial +4.1 % in the same time."""
     pytest.importorskip("woma")
     path = tmp_path / "planet.toml"
     path.write_text(planet_toml("planet_spin", 1.0, PERIOD))
@@ -146,7 +151,7 @@ def test_spinning_planet_stays_near_equilibrium(table_cache, tmp_path):
           f"rho_c {rhoc0:.4g} -> {rhoc1:.4g}, L_z {L0:.4g} -> {L1:.4g}")
     assert s0 > 1.05 * z0
     assert abs(L1 / L0 - 1) < 1e-3                      # measured 3e-6
-    assert abs(rhoc1 / rhoc0 - 1) < 0.10                # measured +2.6 %
-    assert abs(s1 / s0 - 1) < 0.06                      # measured +4.1 %
-    assert -0.15 < z1 / z0 - 1 < 0.0                    # measured -10.5 % (open issue: docstring)
-    assert 1.0 < (s1 / z1) / (s0 / z0) < 1.25           # measured +16 %: flatter, never rounder
+    assert abs(rhoc1 / rhoc0 - 1) < 0.05                # measured +1.7 %
+    assert abs(s1 / s0 - 1) < 0.03                      # measured +0.2 %
+    assert abs(z1 / z0 - 1) < 0.03                      # measured -1.1 %
+    assert abs((s1 / z1) / (s0 / z0) - 1) < 0.03        # measured +1.3 %

@@ -28,21 +28,20 @@ Spinning planets.  WoMa's SpinPlanet (Ruiz-Bonilla et al. 2021, Sect. 2.2) solve
 constant-density spheroids of equatorial radius R and polar radius Z in hydrostatic equilibrium in the
 effective potential of a rigid rotation, ∇p/ρ = −∇(Φ_grav − ½ Ω² (x² + y²)), Ω = 2π / spin_period,
 and iterates the spherical planet it starts from until the spinning body has the asked layer masses
-(WoMa 1.5 does this for 1 and 2 layers; a spinning 3-layer planet is refused).  Its particles are placed
-by WoMa's spheroidal version of SEAGen (SEAGen's spherical shells with their polar angles mapped onto
-the spheroids; shell counts N_s = round(M_s / m), m = M / N, per-shell masses M_s / N_s) and set in
-rigid rotation v = Ω × (x − x_com).  Too fast to be bound is refused: a period at or below the
-Keplerian period 2π √(R³ / (G M)) at the spherical radius, WoMa's "period too low", or an equator
+(WoMa 1.5 does this for 1 and 2 layers.  A spinning 3-layer planet is refused: WoMa 1.5 cannot keep
+its layer masses, and its 3-layer spinning profile is wrong besides: for an iron/basalt/water body of
+10²³ kg at 6 h it reported the layer masses 7.8, −6.0 and 9.1·10²² kg and gave the basalt layer's
+spheroids the water's material).  Its n particles, all of mass
+M / n, are placed by :func:`spheroidal_place` (WoMa's spheroidal version of SEAGen, its shells recounted
+to equal masses) and set in rigid rotation v = Ω × (x − x_com).  Too fast to be bound is refused: a
+period at or below the Keplerian period 2π √(R³ / (G M)) at the spherical radius, WoMa's "period too low", or an equator
 that orbits, Ω² R_eq ≥ G M / R_eq² (the point-mass bound: mass shedding of a Roche body).
-Open issue (tests/test_planet_spin.py): a 10²³ kg SESAME planet spun at 4 h gets WoMa's flattening
-1 − R_po/R_eq = 0.097 = m/2 (m = Ω² R_eq³ / G M = 0.215, the point-mass Roche value), where the
-Darwin–Radau relation for its I/(M R²) ≈ 0.37 gives ≈ 0.2, and in taisph it goes on flattening (polar
-extent −10.5 %, equatorial +4 % in 3 sound-crossing times; −0.8 % and −0.7 % without spin).  Cause,
-checked: WoMa 1.5.0's ``spin_funcs.L1_spin.V_eq_po_from_rho`` (the potential of the nested spheroids, used
-for 1–3 layers) finds their polar radii with ``np.interp(rho_eq, rho_po, r_po)`` on the polar density,
-which decreases outwards, and np.interp needs increasing abscissae: for this planet every spheroid gets
-the polar radius 2.268·10⁶ m (the grid's edge, 1.2 R) instead of 0–1.77·10⁶ m (reversed arrays), so the
-gravity WoMa balances is not the body's.  A fix belongs upstream (interpolate on the reversed arrays).
+WoMa 1.5.0's step that computes the potential of the nested spheroids finds their polar radii by
+interpolating on the decreasing polar density, which np.interp does not allow: every spheroid's gravity
+became that of a sphere, and a 10²³ kg planet spun at 4 h got the flattening 0.097 of a point-mass
+(Roche) body instead of 0.202.  taisph replaces that step while WoMa spins
+(:mod:`taisph.setup.spheroids`, checked against the Maclaurin spheroid); spinning profiles built
+without it are not reused from the cache.
 
 Particles.  SEAGen places n ≥ ``n_particles`` particles of equal mass to ~10⁻² (the shells' masses follow
 the profile), each with the profile's ρ, u, T and p at its radius.  Its count is quantised: it shrinks the
@@ -52,11 +51,11 @@ particle mass until a whole number k of shells fills the core, so n jumps by ≈
 Equal particle masses between bodies.  ``particle_mass = m`` (kg) or ``= "BODY"`` (that planet body's
 mean particle mass; it is built first) replaces ``n_particles``: n = round(M / m) particles in SEAGen's
 shells of the quantisation level nearest to n (so the shells' widths are those of a particle mass
-within a half level of m), recounted as WoMa does for spinning bodies: the shell of cumulative profile
+within a half level of m), recounted: the shell of cumulative profile
 mass M_enc,s holds N_s = round(M_enc,s / m) − N_{s−1} particles (≥ 4, the centre a tetrahedron), all of
 mass M / n.  The masses then match m to 1/(2n) and the enclosed mass the profile's to half a particle.
-Spinning bodies take n = round(M / m) directly.
-the mass of the placed body differs from the profile's by the placement's error (≈ 0.1–0.5 % at
+Spinning bodies take n = round(M / m) in :func:`spheroidal_place`'s spheroidal shells, recounted the
+same way.  The mass of the placed body differs from the profile's by the placement's error (≈ 0.1–0.5 % at
 10³–10⁴ particles, from the outermost shell).  taisph's smoothing length is h = h_factor (m/ρ)^(1/3)
 (kernel support 2h), not WoMa's (which is for SWIFT's kernels).  A spinning body gets v = Ω × x.
 The body is centred at its centre of mass, rotated, shifted and moved like a lattice body
@@ -85,6 +84,7 @@ from taisph.errors import ConfigError, ExtraMissingError
 from taisph.materials.tables import INSTALL_HINT, WOMA_PREFIX, WOMA_TABLES, cache_root, file_sha256, woma_data_dir
 from taisph.setup.bodies import BodyParticles, _axial, _num, _vector, rotation_matrix
 from taisph.setup.shapes import Sphere
+from taisph.setup.spheroids import POTENTIAL_VERSION, corrected_potential
 
 PLANET_KEYS = ("type", "layers", "mass", "radius", "surface_pressure", "surface_temperature", "spin_period",
                "particle_mass", "num_prof")
@@ -186,8 +186,8 @@ def parse_planet(spec: Mapping, body_material: str, materials: Sequence, prefix:
     radius = _num(spec["radius"], f"{prefix}.radius", lo=0.0) if "radius" in spec else None
     period = _num(spec["spin_period"], f"{prefix}.spin_period", lo=0.0) if "spin_period" in spec else None
     if period is not None and len(raw_layers) == 3:
-        raise ConfigError(None, f"{prefix}.spin_period", period, "a spinning planet has 1 or 2 layers (WoMa 1.5 "
-                          "cannot keep the layer masses of a spinning 3-layer profile)")
+        raise ConfigError(None, f"{prefix}.spin_period", period, "a spinning planet has 1 or 2 layers (WoMa 1.5's "
+                          "spinning 3-layer profile loses the middle layer and its masses)")
     pm = spec.get("particle_mass")
     if pm is not None and not (isinstance(pm, str) and pm):
         pm = _num(pm, f"{prefix}.particle_mass", lo=0.0)
@@ -285,7 +285,8 @@ def _spin_profile(woma, s: PlanetSpec, pl, spherical: PlanetProfile, prefix: str
     key, period = f"{prefix}.spin_period", float(s.spin_period)
     _check_kepler(period, spherical.radius, spherical.mass, prefix)
     try:
-        sp = woma.SpinPlanet(planet=pl, period=period / 3600.0, num_prof=s.num_prof, verbosity=0)
+        with corrected_potential(woma, [ly.woma_material for ly in s.layers]):
+            sp = woma.SpinPlanet(planet=pl, period=period / 3600.0, num_prof=s.num_prof, verbosity=0)
     except (ValueError, AssertionError, ZeroDivisionError, IndexError) as exc:
         raise ConfigError(None, key, period, f"too fast to be bound or WoMa could not spin the planet: "
                           f"{str(exc).splitlines()[0]}") from None
@@ -405,19 +406,66 @@ def _placed(woma, s: PlanetSpec, n: int | None, mass_per_particle: float | None,
     if mass_per_particle is not None:
         n = max(int(round(profile.mass / mass_per_particle)), 20)
     if s.spin_period:
-        us = importlib.import_module("woma.spin_funcs.utils_spin")
-        sph = profile.spheroids
-        try:
-            out = us.place_particles(sph["R"], sph["Z"], sph["rho"], sph["mat_id"], sph["P"], sph["T"], sph["u"],
-                                     n, s.spin_period / 3600.0, verbosity=0, seed=seed)
-        except (ValueError, AssertionError, ZeroDivisionError, IndexError) as exc:
-            raise ConfigError(None, key, n, f"WoMa could not place particles: {exc}") from None
-        x = np.stack(out[0:3], axis=1).astype(float)
-        return profile, {"x": x, "v": np.zeros_like(x), "m": np.asarray(out[6], dtype=float),
-                         "rho": np.asarray(out[7], dtype=float), "p": np.asarray(out[8], dtype=float),
-                         "T": np.asarray(out[9], dtype=float), "u": np.asarray(out[10], dtype=float),
-                         "mat_id": np.rint(out[12]).astype(np.int64)}
+        return profile, spheroidal_place(profile.spheroids, n, seed, key)
     return profile, seagen_place(profile, n, mass_per_particle, seed, key)
+
+
+def spheroidal_place(sph: dict[str, np.ndarray], n: int, seed: int = 0, key: str = "n_particles"):
+    """n particles of equal mass M / n on a spinning profile's nested spheroids (body frame, v = 0).
+
+    WoMa's spheroidal version of SEAGen (Ruiz-Bonilla et al. 2021, Sect. 2.3; what
+    ``woma.spin_funcs.utils_spin.place_particles`` does), with the shells recounted as
+    :func:`_recount_shells` does for spheres: SEAGen's shells for n particles on the equatorial profile
+    give the shell radii R_s and outer edges; the solid spheroidal shell s between the spheroids through
+    consecutive edges holds N_s = round(M_enc,s / m) − N_{s−1} particles (≥ 4 in the centre), M_enc from
+    the spheroids' masses, so every particle weighs M / n and the enclosed mass is the profile's to half
+    a particle (WoMa gives each shell M_s / round(M_s / m), measured rms 1.4 % on the test body).  A
+    shell's points (SEAGen's GenShell on the unit sphere) get the polar angle that divides the solid
+    shell's volume as cos θ divides the sphere's, and are moved radially onto the spheroid (R_s, Z_s)
+    of the shell's density.  Each particle takes its shell's ρ, p, T, u and material."""
+    us = importlib.import_module("woma.spin_funcs.utils_spin")
+    seagen = importlib.import_module("seagen")
+    R, Z, rho = (np.asarray(sph[k], dtype=float) for k in ("R", "Z", "rho"))
+    try:
+        g = seagen.GenSphere(int(n), R[1:], rho[1:], np.asarray(sph["mat_id"])[1:], verbosity=0, seed=seed)
+    except (ValueError, AssertionError, ZeroDivisionError, RuntimeError, IndexError) as exc:
+        raise ConfigError(None, key, n, f"SEAGen could not place particles: {exc}") from None
+    r_shell, r_outer = np.unique(g.A1_r), np.asarray(g.A1_r_outer, dtype=float)
+    m_enc = np.cumsum(us.spheroid_masses(R, Z, rho))
+    m_enc_outer = np.interp(r_outer, R, m_enc)
+    mass = float(m_enc_outer[-1])
+    m = mass / n
+
+    def z_of(r):   # polar semi-axis of the spheroid through equatorial radius r (density decreases outwards)
+        return np.interp(np.interp(r, R, rho), rho[::-1], Z[::-1])
+
+    z_shell, z_outer = z_of(r_shell), z_of(r_outer)
+    counts = np.empty(r_shell.size, dtype=np.int64)
+    n_cum = 0
+    for i, me in enumerate(m_enc_outer):
+        n_new = max(n_cum + 4, int(round(me / m)))
+        counts[i] = n_new - n_cum
+        n_cum = n_new
+    theta_grid = np.linspace(0.0, np.pi, 20001)
+    xs = []
+    for i, c in enumerate(counts):
+        r_in, zz_in = (1e-9 * r_outer[0], 1e-9 * z_outer[0]) if i == 0 else (r_outer[i - 1], z_outer[i - 1])
+        frac = us.frac_vol_theta_analytical(theta_grid, r_in, zz_in, r_outer[i], z_outer[i])
+        sh = seagen.GenShell(int(c), 1.0, rng=g.rng, verbosity=0)
+        p = np.stack([sh.A1_x, sh.A1_y, sh.A1_z], axis=1)
+        p /= np.linalg.norm(p, axis=1)[:, None]
+        theta = np.interp(0.5 * (1.0 - p[:, 2]), frac, theta_grid)
+        phi = np.arctan2(p[:, 1], p[:, 0])
+        d = np.stack([np.sin(theta) * np.cos(phi), np.sin(theta) * np.sin(phi), np.cos(theta)], axis=1)
+        scale = 1.0 / np.sqrt((d[:, 0] ** 2 + d[:, 1] ** 2) / r_shell[i] ** 2 + d[:, 2] ** 2 / z_shell[i] ** 2)
+        xs.append(d * scale[:, None])
+    x = np.concatenate(xs)
+    shell = np.repeat(np.arange(counts.size), counts)
+    at = np.minimum(np.searchsorted(R, r_shell), R.size - 1)[shell]   # the spheroid through the shell
+    return {"x": x, "v": np.zeros_like(x), "m": np.full(x.shape[0], mass / x.shape[0]),
+            "rho": np.interp(r_shell, R, rho)[shell], "p": np.interp(r_shell, R, sph["P"])[shell],
+            "T": np.interp(r_shell, R, sph["T"])[shell], "u": np.interp(r_shell, R, sph["u"])[shell],
+            "mat_id": np.asarray(sph["mat_id"], dtype=np.int64)[at]}
 
 
 def seagen_place(profile: PlanetProfile, n: int, mass_per_particle: float | None = None, seed: int = 0,
@@ -490,8 +538,11 @@ def _cache_path(s: PlanetSpec):
     data_dir = woma_data_dir()
     spec = dataclasses.asdict(s)
     spec.pop("particle_mass")
-    key_text = json.dumps({"spec": spec, "woma": importlib.metadata.version("woma"),
-                           "tables": {f: file_sha256(data_dir / f) for f in files}}, sort_keys=True)
+    key = {"spec": spec, "woma": importlib.metadata.version("woma"),
+           "tables": {f: file_sha256(data_dir / f) for f in files}}
+    if s.spin_period:
+        key["spheroid_potential"] = POTENTIAL_VERSION
+    key_text = json.dumps(key, sort_keys=True)
     return cache_root() / "planets" / f"{hashlib.sha256(key_text.encode()).hexdigest()[:24]}.npz"
 
 
