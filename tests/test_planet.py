@@ -50,10 +50,11 @@ def test_planet_spec_errors_name_the_key():
         with pytest.raises(ConfigError, match=r"bodies.0.shape.spin_period"):
             parse_planet({"type": "planet", "mass": 1e22, "spin_period": bad}, "basalt_sesame", [basalt_s],
                          "bodies.0.shape")
-    with pytest.raises(ConfigError, match=r"spin_period.*1 or 2 layers"):
-        parse_planet({"type": "planet", "mass": 1e22, "spin_period": 86400.0,
-                      "layers": [{"material": "basalt_sesame", "radius": r} for r in (1e5, 2e5)]
-                      + [{"material": "basalt_sesame"}]}, "basalt_sesame", [basalt_s], "bodies.0.shape")
+    # three spinning layers parse (the profile needs WoMa: tests/test_planet_spin.py)
+    three = parse_planet({"type": "planet", "mass": 1e22, "spin_period": 86400.0,
+                          "layers": [{"material": "basalt_sesame", "radius": r} for r in (1e5, 2e5)]
+                          + [{"material": "basalt_sesame"}]}, "basalt_sesame", [basalt_s], "bodies.0.shape")
+    assert three.spin_period == 86400.0 and len(three.layers) == 3
     for bad in (0.0, -1.0, True, ""):
         with pytest.raises(ConfigError, match=r"bodies.0.shape.particle_mass"):
             parse_planet({"type": "planet", "mass": 1e22, "particle_mass": bad}, "basalt_sesame", [basalt_s],

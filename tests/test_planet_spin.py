@@ -133,8 +133,8 @@ def test_spinning_planet_stays_near_equilibrium(table_cache, tmp_path):
     """Three sound-crossing times 2R/c̄ of a 1000-particle planet spun at 4 h (no relaxation): L_z is kept,
     and the central density, the equatorial and the polar extent (90 % mass quantiles of the cylindrical
     radius and of |z|) drift little, as the same planet's do without spin (measured -0.8 % and -0.7 % for
-    the extents: SEAGen's unrelaxed shells settling).  Measured with spin: +0.2 %, -1.1 %, ρ_c +1.7 %;
-    bound 3 %.  With WoMa's uncorrected spheroid potential (taisph.setup.spheroids) the profile was that
+    the extents: SEAGen's unrelaxed shells settling).  Measured with spin: +0.3 %, -0.45 %, ρ_c +1.2 %
+    (with WoMa's unequal particle masses: +0.2 %, -1.1 %, +1.7 %); bound 3 %.  With WoMa's uncorrected spheroid potential (taisph.setup.spheroids) the profile was that
     of a point-mass (Roche) body, flattening 0.097 instead of 0.202, and the SPH body went on flattening:
     polar extent -10.5 %, equatorial +4.1 % in the same time."""
     pytest.importorskip("woma")
@@ -151,7 +151,40 @@ def test_spinning_planet_stays_near_equilibrium(table_cache, tmp_path):
           f"rho_c {rhoc0:.4g} -> {rhoc1:.4g}, L_z {L0:.4g} -> {L1:.4g}")
     assert s0 > 1.05 * z0
     assert abs(L1 / L0 - 1) < 1e-3                      # measured 3e-6
-    assert abs(rhoc1 / rhoc0 - 1) < 0.05                # measured +1.7 %
-    assert abs(s1 / s0 - 1) < 0.03                      # measured +0.2 %
-    assert abs(z1 / z0 - 1) < 0.03                      # measured -1.1 %
-    assert abs((s1 / z1) / (s0 / z0) - 1) < 0.03        # measured +1.3 %
+    assert abs(rhoc1 / rhoc0 - 1) < 0.05                # measured +1.2 %
+    assert abs(s1 / s0 - 1) < 0.03                      # measured +0.3 %
+    assert abs(z1 / z0 - 1) < 0.03                      # measured -0.45 %
+    assert abs((s1 / z1) / (s0 / z0) - 1) < 0.03        # measured +0.7 %
+
+
+# the three-layer body of tests/test_planet.py (iron core, basalt mantle, water ocean; 10²³ kg), spun at 6 h
+SPEC3 = {"type": "planet", "surface_temperature": 300.0, "surface_pressure": 1.0e8, "mass": 1.0e23,
+         "layers": [{"material": "iron_sesame", "radius": 8.0e5, "T_rho": "power=0"},
+                    {"material": "basalt_sesame", "radius": 1.7e6, "T_rho": "power=0"},
+                    {"material": "water_sesame", "T_rho": "power=0"}]}
+
+
+def test_spinning_three_layer_planet(table_cache):
+    """WoMa 1.5 spins three layers without keeping their masses, and mislabels them (taisph.setup.
+    spheroids._sorted_boundaries); taisph iterates the spherical radii until the spun layers have the
+    spherical planet's masses (to SPIN_MASS_TOL, 0.5 %).  The flattening lies between the first-order
+    limits of a point-mass (q/2) and a homogeneous (5q/4) body, q = Ω² R_eq³ / (G M)."""
+    pytest.importorskip("woma")
+    mats = [load_material("water_sesame"), load_material("basalt_sesame"), load_material("iron_sesame")]
+    sphere = build_planet(SPEC3, 1000, mats, "water_sesame", h_factor=1.3, seed=3).profile
+    period = 6.0 * 3600.0
+    pb = build_planet(dict(SPEC3, spin_period=period), 2000, mats, "water_sesame", h_factor=1.3, seed=3)
+    prof, body = pb.profile, pb.particles
+    f = 1 - prof.polar_radius / prof.equatorial_radius
+    q = (2 * math.pi / period) ** 2 * prof.equatorial_radius**3 / (6.674e-11 * prof.mass)
+    print(f"3 layers spun: R {sphere.radius:.5g} R_eq {prof.equatorial_radius:.5g} R_po {prof.polar_radius:.5g} "
+          f"f {f:.4f} q {q:.4f} layers {prof.layer_masses} sphere {sphere.layer_masses} "
+          f"particles {body.layer_masses()} R_layer {prof.layer_radii}")
+    np.testing.assert_allclose(prof.layer_masses, sphere.layer_masses, rtol=0.005)
+    np.testing.assert_allclose(body.layer_masses(), prof.layer_masses, rtol=0.01)
+    assert np.ptp(body.m) == 0.0
+    assert [mats[int(np.unique(body.material[body.layer == k])[0])].name for k in range(3)] == \
+        ["iron_sesame", "basalt_sesame", "water_sesame"]
+    assert np.all(np.diff(prof.layer_radii) > 0) and prof.layer_radii[-1] == pytest.approx(prof.equatorial_radius)
+    assert prof.equatorial_radius > sphere.radius > prof.polar_radius
+    assert q / 2 < f < 1.25 * q

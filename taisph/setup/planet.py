@@ -28,10 +28,9 @@ Spinning planets.  WoMa's SpinPlanet (Ruiz-Bonilla et al. 2021, Sect. 2.2) solve
 constant-density spheroids of equatorial radius R and polar radius Z in hydrostatic equilibrium in the
 effective potential of a rigid rotation, ∇p/ρ = −∇(Φ_grav − ½ Ω² (x² + y²)), Ω = 2π / spin_period,
 and iterates the spherical planet it starts from until the spinning body has the asked layer masses
-(WoMa 1.5 does this for 1 and 2 layers.  A spinning 3-layer planet is refused: WoMa 1.5 cannot keep
-its layer masses, and its 3-layer spinning profile is wrong besides: for an iron/basalt/water body of
-10²³ kg at 6 h it reported the layer masses 7.8, −6.0 and 9.1·10²² kg and gave the basalt layer's
-spheroids the water's material).  Its n particles, all of mass
+(WoMa 1.5 does this for 1 and 2 layers; for 3 layers taisph iterates the spherical planet's layer
+radii, :func:`_spin_three_layers`, with WoMa's 3-layer bookkeeping corrected,
+:func:`taisph.setup.spheroids._sorted_boundaries`).  Its n particles, all of mass
 M / n, are placed by :func:`spheroidal_place` (WoMa's spheroidal version of SEAGen, its shells recounted
 to equal masses) and set in rigid rotation v = Ω × (x − x_com).  Too fast to be bound is refused: a
 period at or below the Keplerian period 2π √(R³ / (G M)) at the spherical radius, WoMa's "period too low", or an equator
@@ -84,7 +83,7 @@ from taisph.errors import ConfigError, ExtraMissingError
 from taisph.materials.tables import INSTALL_HINT, WOMA_PREFIX, WOMA_TABLES, cache_root, file_sha256, woma_data_dir
 from taisph.setup.bodies import BodyParticles, _axial, _num, _vector, rotation_matrix
 from taisph.setup.shapes import Sphere
-from taisph.setup.spheroids import POTENTIAL_VERSION, corrected_potential
+from taisph.setup.spheroids import POTENTIAL_VERSION, corrected_spin
 
 PLANET_KEYS = ("type", "layers", "mass", "radius", "surface_pressure", "surface_temperature", "spin_period",
                "particle_mass", "num_prof")
@@ -185,9 +184,6 @@ def parse_planet(spec: Mapping, body_material: str, materials: Sequence, prefix:
     mass = _num(spec["mass"], f"{prefix}.mass", lo=0.0) if "mass" in spec else None
     radius = _num(spec["radius"], f"{prefix}.radius", lo=0.0) if "radius" in spec else None
     period = _num(spec["spin_period"], f"{prefix}.spin_period", lo=0.0) if "spin_period" in spec else None
-    if period is not None and len(raw_layers) == 3:
-        raise ConfigError(None, f"{prefix}.spin_period", period, "a spinning planet has 1 or 2 layers (WoMa 1.5's "
-                          "spinning 3-layer profile loses the middle layer and its masses)")
     pm = spec.get("particle_mass")
     if pm is not None and not (isinstance(pm, str) and pm):
         pm = _num(pm, f"{prefix}.particle_mass", lo=0.0)
@@ -285,8 +281,11 @@ def _spin_profile(woma, s: PlanetSpec, pl, spherical: PlanetProfile, prefix: str
     key, period = f"{prefix}.spin_period", float(s.spin_period)
     _check_kepler(period, spherical.radius, spherical.mass, prefix)
     try:
-        with corrected_potential(woma, [ly.woma_material for ly in s.layers]):
-            sp = woma.SpinPlanet(planet=pl, period=period / 3600.0, num_prof=s.num_prof, verbosity=0)
+        with corrected_spin(woma, [ly.woma_material for ly in s.layers]):
+            if len(s.layers) < 3:
+                sp = woma.SpinPlanet(planet=pl, period=period / 3600.0, num_prof=s.num_prof, verbosity=0)
+            else:
+                sp = _spin_three_layers(woma, s, pl, period, prefix)
     except (ValueError, AssertionError, ZeroDivisionError, IndexError) as exc:
         raise ConfigError(None, key, period, f"too fast to be bound or WoMa could not spin the planet: "
                           f"{str(exc).splitlines()[0]}") from None
@@ -309,6 +308,38 @@ def _spin_profile(woma, s: PlanetSpec, pl, spherical: PlanetProfile, prefix: str
         equatorial_radius=r_eq, polar_radius=r_po, angular_momentum=float(sp.L), moment_of_inertia=inertia,
         spheroids=spheroids)
     return profile, sp
+
+
+SPIN_MASS_TOL = 0.005     # layer masses of a spun 3-layer planet: relative, each layer
+SPIN_MAX_ITER = 12
+
+
+def _spin_three_layers(woma, s: PlanetSpec, pl, period: float, prefix: str):
+    """A spinning 3-layer planet with the layer masses of the spherical planet ``pl``.
+
+    WoMa 1.5 spins three layers only without keeping their masses (``fix_mass=False``: the spun body
+    keeps the spherical body's layer-boundary pressures and gains mass in its bulge).  taisph iterates
+    the spherical planet's boundary radii R_k (k = 1, 2, 3; R₃ = R) by the enclosed-mass ratio,
+    R_k ← R_k (M_enc,k / M'_enc,k)^(1/3) (M'_enc the spun body's), re-solving the spherical profile for
+    its mass at the new radii each time, until every spun layer mass is within SPIN_MASS_TOL of its
+    target."""
+    target = np.asarray(pl.A1_M_layer, dtype=float)
+    radii = np.asarray(pl.A1_R_layer, dtype=float)
+    kw = dict(A1_mat_layer=[ly.woma_material for ly in s.layers], A1_T_rho_type=[ly.T_rho for ly in s.layers],
+              P_s=s.surface_pressure, T_s=s.surface_temperature, num_prof=s.num_prof, verbosity=0)
+    planet, worst = pl, math.inf
+    for _ in range(SPIN_MAX_ITER):
+        sp = woma.SpinPlanet(planet=planet, period=period / 3600.0, num_prof=s.num_prof, fix_mass=False,
+                             verbosity=0)
+        got = np.asarray(sp.A1_M_layer, dtype=float)
+        worst = float(np.max(np.abs(got / target - 1.0)))
+        if worst < SPIN_MASS_TOL:
+            return sp
+        radii = radii * (np.cumsum(target) / np.cumsum(got)) ** (1.0 / 3.0)
+        planet = woma.Planet(A1_R_layer=list(radii), R=float(radii[-1]), **kw)
+        planet.gen_prof_L3_find_M_given_R_R1_R2(M_max=2.0 * float(target.sum()), verbosity=0)
+    raise ConfigError(None, f"{prefix}.spin_period", period, f"the spun 3-layer planet did not reach its layer "
+                      f"masses in {SPIN_MAX_ITER} iterations (worst {worst:.2%}): too fast a spin?")
 
 
 def _sphere_radius(mass: float, rho: float) -> float:

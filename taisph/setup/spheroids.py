@@ -26,7 +26,8 @@ flattening does not enter its gravity).  The result is the flattening of a centr
 body, f ≈ m/2 with m = Ω² R³/(G M): 0.097 for the 10²³ kg test planet at 4 h, where the corrected
 potential gives 0.202 — and the SPH body, which feels its real shape, went on flattening (measured in
 tests/test_planet_spin.py).  :func:`polar_radii` is the interpolation done on the monotone profile;
-:func:`corrected_potential` installs it for the duration of a SpinPlanet call.  The potential of one
+:func:`corrected_spin` installs it for the duration of a SpinPlanet call, with a fix of WoMa's
+3-layer bookkeeping (:func:`_sorted_boundaries`).  The potential of one
 spheroid is checked in tests/test_spheroids.py against the Maclaurin spheroid, the exact figure of
 equilibrium of a homogeneous rotating fluid: Ω² / (π G ρ) = 2 √(1 − e²) (3 − 2e²) asin(e) / e³ − 6 (1 − e²) / e²
 (Chandrasekhar 1969, ch. 5, eq. 3), on whose surface the effective potential is constant.
@@ -42,7 +43,7 @@ import warnings
 import numpy as np
 
 #: Part of the profile cache key of spinning planets: profiles built with WoMa's uncorrected step differ.
-POTENTIAL_VERSION = "taisph-spheroids-1"
+POTENTIAL_VERSION = "taisph-spheroids-2"
 
 
 def polar_radii(rho_eq: np.ndarray, r_po: np.ndarray, rho_po: np.ndarray) -> np.ndarray:
@@ -112,16 +113,30 @@ def spheroid_potential(r_eq, rho_eq, r_po, rho_po, period_h: float):
     return _summed_potential(us)(r_eq, rho_eq, r_po, polar_radii(rho_eq, r_po, rho_po), omega)
 
 
+def _sorted_boundaries(find):
+    """WoMa 1.5.0's ``SpinPlanet._find_boundary_indices`` lists a 3-layer body's layer boundaries in the
+    order (2, 1, surface) where everything after it expects (1, 2, surface): the layer masses came out
+    as 7.8, −6.0, 9.1·10²² kg and the middle layer took the outer layer's material.  The indices of
+    the outermost element of each layer increase outwards, so sorting them is the fix (a no-op for 1–2
+    layers)."""
+    def found(self):
+        eq, po = find(self)
+        return np.sort(eq), np.sort(po)
+    return found
+
+
 @contextlib.contextmanager
-def corrected_potential(woma, materials):
-    """Inside the block, WoMa's spinning-profile iteration uses :func:`spheroid_potential`.
+def corrected_spin(woma, materials):
+    """Inside the block, WoMa's SpinPlanet uses :func:`spheroid_potential` for its potential step and
+    sorted layer boundaries (:func:`_sorted_boundaries`).
 
     WoMa reloads all its modules when it loads EOS tables it has not loaded yet, which would drop the
-    replacement: the layers' ``materials`` (WoMa names) are loaded first.  Warns if WoMa never called
-    the step (its code path changed), so a profile is never silently built without it."""
+    replacements: the layers' ``materials`` (WoMa names) are loaded first.  Warns if WoMa never called
+    the potential step (its code path changed), so a profile is never silently built without it."""
     woma.load_eos_tables(list(materials))
     l1 = importlib.import_module("woma.spin_funcs.L1_spin")
-    original = l1.V_eq_po_from_rho
+    spin_planet = importlib.import_module("woma.main").SpinPlanet
+    original, find = l1.V_eq_po_from_rho, spin_planet._find_boundary_indices
     calls = [0]
 
     def step(r_eq, rho_eq, r_po, rho_po, period):
@@ -129,10 +144,12 @@ def corrected_potential(woma, materials):
         return spheroid_potential(r_eq, rho_eq, r_po, rho_po, period)
 
     l1.V_eq_po_from_rho = step
+    spin_planet._find_boundary_indices = _sorted_boundaries(find)
     try:
         yield calls
     finally:
         l1.V_eq_po_from_rho = original
+        spin_planet._find_boundary_indices = find
     if calls[0] == 0:
         warnings.warn("WoMa's spinning profile did not call taisph's spheroid potential (WoMa's code path "
                       "changed?): check the profile's flattening", RuntimeWarning, stacklevel=3)
