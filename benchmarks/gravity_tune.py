@@ -2,7 +2,8 @@
 
     PYTHONPATH=. python benchmarks/gravity_tune.py N THETA GROUP LEAF [mono]
 
-Environment: ICS (plummer,uniform), REP (timed calls, 2), THREADS (1), PTG=1 also times pytreegrav
+Environment: ICS (plummer,uniform), REP (timed calls, 2), THREADS (1), LR (local_ratio: local-expansion
+opening angle over theta, default barnes_hut.LOCAL_RATIO; 0 = none), PTG=1 also times pytreegrav
 (theta 0.5, same particles, one call).  Particles and softening as in ``bench_gravity.py --peer``; the error
 is over 500 random particles against the exact sum (cached in /tmp by N and ICs).  One JSON line per run.
 """
@@ -24,6 +25,7 @@ with contextlib.redirect_stdout(sys.stderr):
     import bench_gravity as bg
 
     from taisph.gravity import TreeGravity
+    from taisph.gravity.barnes_hut import LOCAL_RATIO
 
 
 def run(n: int, ics: str, theta: float, gs: int, ls: int, quad: bool, rep: int) -> None:
@@ -40,16 +42,18 @@ def run(n: int, ics: str, theta: float, gs: int, ls: int, quad: bool, rep: int) 
         bg._direct_targets(xn, m, h, n, idx, a_ref, p_ref)
         np.save(cache, a_ref)
     acc, pot = np.zeros((n, 3)), np.zeros(n)
-    tg = TreeGravity(n, theta=theta, G=1.0, leaf_size=ls, group_size=gs, quadrupole=quad)
+    lr = float(os.environ.get("LR", LOCAL_RATIO))
+    tg = TreeGravity(n, theta=theta, G=1.0, leaf_size=ls, group_size=gs, quadrupole=quad, local_ratio=lr)
     tg.build(xn, m, h)
     tg.walk(acc, pot)
     cpu: list = []
     tb = bg._median_time(lambda: tg.build(xn, m, h), rep, cpu)
     tw = bg._median_time(lambda: tg.walk(acc, pot), rep, cpu)
-    print(json.dumps({"ics": ics, "N": n, "theta": theta, "group": gs, "leaf": ls, "quad": quad,
+    print(json.dumps({"ics": ics, "N": n, "theta": theta, "group": gs, "leaf": ls, "quad": quad, "lr": lr,
                       "build": round(tb, 4), "walk": round(tw, 4), "build_cpu": round(cpu[0], 4),
                       "walk_cpu": round(cpu[1], 4), "err": bg._rms_rel(acc[idx], a_ref),
-                      "int_per_p": [round(v / n) for v in tg.interactions()]}), flush=True)
+                      "int_per_p": [round(v / n) for v in tg.interactions()],
+                      "local_per_bucket": round(tg.local_interactions() / max(tg._nb, 1))}), flush=True)
     if os.environ.get("PTG"):
         import numba
         import pytreegrav

@@ -15,6 +15,8 @@ from taisph.gravity._common import as_output, check_common, prepare_inputs, reso
 THETA = 0.6          # default opening angle (group walk: error <= pytreegrav's at theta = 0.5)
 GROUP_SIZE = 32      # particles per walk group (bucket)
 LEAF_SIZE = 4        # an opened node with at most this many particles is summed pair by pair
+LOCAL_RATIO = 0.8    # local-expansion opening angle theta_L = LOCAL_RATIO x theta (0: no local expansions)
+THETA_L_MAX = 0.7    # ... at most this (the expansion converges for theta_L < 1)
 SKIN = 0.5
 # A fresh build at every call by default: a refit keeps the accuracy bound, but the forces then depend on
 # when the tree was last built, which a run resumed from its checkpoint does not reproduce (a resumed
@@ -28,6 +30,8 @@ REBUILD_INTERVAL = 1
 CPU_CHUNKS = 128
 LIST_CAP = (512, 1024)         # multipole and particle entries of one chunk's list (CPU)
 CUDA_LIST_CAP = (64, 128)
+LOCAL_CAP = 256                # local-expansion (far node) entries of one chunk's list (CPU)
+CUDA_LOCAL_CAP = 32
 
 
 class TreeGravity:
@@ -61,7 +65,8 @@ class TreeGravity:
 
     def __init__(self, capacity: int, theta: float = THETA, G: float = 6.674e-11, quadrupole: bool = True,
                  softening: str = "kernel", eps: float = 0.0, leaf_size: int = LEAF_SIZE,
-                 group_size: int = GROUP_SIZE, skin: float = SKIN, rebuild_interval: int = REBUILD_INTERVAL) -> None:
+                 group_size: int = GROUP_SIZE, skin: float = SKIN, rebuild_interval: int = REBUILD_INTERVAL,
+                 local_ratio: float = LOCAL_RATIO) -> None:
         self.mode = check_common(capacity, G, softening, eps)
         if not (math.isfinite(theta) and theta >= 0.0):
             raise ConfigError(None, "gravity.theta", theta, "opening angle must be finite and >= 0")
@@ -73,6 +78,9 @@ class TreeGravity:
             raise ConfigError(None, "gravity.rebuild_interval", rebuild_interval, "must be an integer >= 1")
         if not isinstance(group_size, (int, np.integer)) or group_size < 1:
             raise ConfigError(None, "gravity.group_size", group_size, "must be an integer >= 1")
+        if not (math.isfinite(local_ratio) and local_ratio >= 0.0):
+            raise ConfigError(None, "gravity.local_ratio", local_ratio, "must be a finite number >= 0")
+        self.local_ratio = float(local_ratio)
         self.group_size = int(group_size)
         self.skin = float(skin)
         self.rebuild_interval = int(rebuild_interval)
@@ -111,6 +119,7 @@ class TreeGravity:
         self._mlist = None
         self._plist = None
         self._stats = None
+        self._llist = None
         self._eblock = ti.ndarray(real, shape=((cap + tree.ENERGY_BLOCK - 1) // tree.ENERGY_BLOCK,))
         self._asort = ti.ndarray(real, shape=(cap, 4))
         self._energy = ti.ndarray(real, shape=(1,))
@@ -122,6 +131,11 @@ class TreeGravity:
         self.builds = 0                    # counters of full builds and refits (diagnostics, benchmarks)
         self.refits = 0
         self._last_energy: float | None = 0.0
+
+    @property
+    def theta_local(self) -> float:
+        """Opening angle of the local expansions: min(local_ratio x theta, THETA_L_MAX)."""
+        return min(self.local_ratio * self.theta, THETA_L_MAX)
 
     # -- public ---------------------------------------------------------------------------------------
 
@@ -206,9 +220,10 @@ class TreeGravity:
     def _ensure_scratch(self, nb: int) -> None:
         """Interaction-list scratch for the walk: nchunk chunks of (mcap, pcap) entries (grown, never shrunk)."""
         if tree._is_cuda():
-            nchunk, (mcap, pcap) = nb, CUDA_LIST_CAP
+            nchunk, (mcap, pcap), lcap = nb, CUDA_LIST_CAP, CUDA_LOCAL_CAP
         else:
-            nchunk, (mcap, pcap) = min(nb, CPU_CHUNKS), LIST_CAP
+            nchunk, (mcap, pcap), lcap = min(nb, CPU_CHUNKS), LIST_CAP, LOCAL_CAP
+        self._lcap = lcap
         self._nchunk = max(nchunk, 1)
         self._mcap, self._pcap = mcap, max(pcap, self.leaf_size)     # a whole leaf fits the particle list
         real = runtime.current().real
@@ -217,8 +232,10 @@ class TreeGravity:
         if self._plist is None or self._plist.shape[1] < self._nchunk * self._pcap:
             self._plist = ti.ndarray(real, shape=(tree.P_COLS, self._nchunk * self._pcap))
             self._pidx = ti.ndarray(ti.i32, shape=(self._nchunk * self._pcap,))
+        if self._llist is None or self._llist.shape[1] < self._nchunk * self._lcap:
+            self._llist = ti.ndarray(real, shape=(tree.M_COLS, self._nchunk * self._lcap))
         if self._stats is None or self._stats.shape[0] < self._nchunk:
-            self._stats = ti.ndarray(ti.i64, shape=(self._nchunk, 2))
+            self._stats = ti.ndarray(ti.i64, shape=(self._nchunk, 3))
 
     def walk(self, acc, pot) -> None:
         """Evaluate acceleration and potential of every particle on the tree of the last :meth:`build`."""
@@ -233,7 +250,8 @@ class TreeGravity:
             return
         tree.walk_kernel(n, self._nb, self._nchunk, self._mcap, self._pcap, self._xs, self._ms, self._hs,
                          self._brow, self._bfirst, self._skip, self._lo_row, self._wnode, self._wmom, self._mlist,
-                         self._plist, self._pidx, self.leaf_size, self.eps ** 2, self.mode, self.quadrupole,
+                         self._plist, self._pidx, self._llist, self._lcap, self.theta_local,
+                         self.leaf_size, self.eps ** 2, self.mode, self.quadrupole,
                          self._asort, self._stats, 1 if tree._is_cuda() else tree.CPU_GRAIN)
         tree.scatter_kernel(n, self._ms, self._perm, self.G, self._asort, acc, pot, self._eblock, self._energy)
 
@@ -244,6 +262,12 @@ class TreeGravity:
             return 0, 0
         st = self._stats.to_numpy()[:self._nchunk]
         return int(st[:, 0].sum()), int(st[:, 1].sum())
+
+    def local_interactions(self) -> int:
+        """Node-to-bucket local-expansion contributions (multipole-to-local translations) of the last walk."""
+        if self._stats is None:
+            return 0
+        return int(self._stats.to_numpy()[:self._nchunk, 2].sum())
 
     # -- inspection ------------------------------------------------------------------------------------
 

@@ -10,7 +10,8 @@ p .. p + 2 count - 2, so ``skip[p] = p + 2 count - 1`` is the row a walk goes to
 node (2n - 1: the end), and a row is a leaf iff skip[p] = p + 1.  A walk thus reads the tables forwards
 only.  Tables (rows of reals, row-major):
 
-    wnode: com (3) | r_open^2 | mass | h_max | bbox min (3) | bbox max (3)    (leaves: x, 0, m, h, x, x)
+    wnode: com (3) | r_open^2 | mass | h_max | bbox min (3) | bbox max (3) | radius
+           (leaves: x, 0, m, h, x, x, 0; radius = |com - farthest bbox corner|, a bound on |x_j - com|)
     wmom:  second moment I = sum_j m_j (x_j - com)(x_j - com)^T  (xx yy zz xy xz yz)
 
 the traceless quadrupole is Q = 3 I - tr(I) 1.
@@ -26,7 +27,8 @@ W_ROPEN2 = 3
 W_MASS = 4
 W_HMAX = 5
 W_BOX = 6     # bbox min (3) | bbox max (3)
-W_COLS = 12
+W_RAD = 12    # radius about the com: distance to the farthest corner of the bbox
+W_COLS = 13
 MOM_INDEX = ((0, 3, 4), (3, 1, 5), (4, 5, 2))   # (a, b) -> column of I_ab in wmom
 
 
@@ -168,6 +170,7 @@ def order_kernel(n: ti.i32, child: ti.types.ndarray(), rng: ti.types.ndarray(), 
                 wnode[row, W_BOX + d] = xs[lo, d]
                 wnode[row, W_BOX + 3 + d] = xs[lo, d]
             wnode[row, W_ROPEN2] = 0.0
+            wnode[row, W_RAD] = 0.0
             wnode[row, W_MASS] = ms[lo]
             wnode[row, W_HMAX] = hs[lo]
             for q in ti.static(range(6)):
@@ -231,7 +234,7 @@ def refit_kernel(n: ti.i32, child: ti.types.ndarray(), parent: ti.types.ndarray(
             size = ti.max(ext[0], ext[1], ext[2])
             if plen[p] <= 63:  # distinct keys (equal keys: plen >= 64, cell of one quantum)
                 size = ti.max(size, cube / ti.pow(2.0, (plen[p] - 1) // 3))
-            offset = (com - 0.5 * (bmin + bmax)).norm()
+            offset = (com - 0.5 * (bmin + bmax)).norm()    # radius (W_RAD): |com - farthest bbox corner|
             r_open = size * inv_theta + offset
             row = pre[p]
             for d in ti.static(range(3)):
@@ -241,6 +244,8 @@ def refit_kernel(n: ti.i32, child: ti.types.ndarray(), parent: ti.types.ndarray(
             for q in ti.static(range(6)):
                 wmom[row, q] = mom[q]
             wnode[row, W_ROPEN2] = r_open * r_open
+            far = ti.max(com - bmin, bmax - com)
+            wnode[row, W_RAD] = far.norm()
             wnode[row, W_MASS] = mass
             wnode[row, W_HMAX] = ti.max(ha, hb)
             p = parent[p]
@@ -473,6 +478,180 @@ def _pair_kernel_branchless(r2, h):
     return ti.select(far, f_n, f_k), ti.select(far, p_n, p_k)
 
 
+# -- local (Taylor) expansions about a bucket centre ------------------------------------------------------
+#
+# Symmetric tensors are stored by their sorted index tuples: rank 2 (xx yy zz xy xz yz, as wmom), rank 3
+# (10 components) and rank 4 (15).  The tables below, made once in Python, drive ti.static loops.
+
+def _sorted_tuples(rank: int) -> list:
+    out = []
+
+    def rec(prefix, start):
+        if len(prefix) == rank:
+            out.append(tuple(prefix))
+            return
+        for a in range(start, 3):
+            rec(prefix + [a], a)
+    rec([], 0)
+    return out
+
+
+def _perms(t: tuple) -> int:
+    """Number of distinct orderings of the index tuple t (its multiplicity in a full symmetric sum)."""
+    from math import factorial
+    r = factorial(len(t))
+    for a in range(3):
+        r //= factorial(t.count(a))
+    return r
+
+
+SYM2 = ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2))
+SYM3 = tuple(_sorted_tuples(3))
+SYM4 = tuple(_sorted_tuples(4))
+_S2 = {t: k for k, t in enumerate(SYM2)}
+_S3 = {t: k for k, t in enumerate(SYM3)}
+_S4 = {t: k for k, t in enumerate(SYM4)}
+# For the rank-(k+1) tensor contracted with k copies of y, per output component i: (slot of the sorted
+# (i, rest), sorted rest, multiplicity of rest).
+_C2 = tuple(tuple((_S2[tuple(sorted((i, j)))], (j,), 1) for j in range(3)) for i in range(3))
+_C3 = tuple(tuple((_S3[tuple(sorted((i,) + t))], t, float(_perms(t))) for t in SYM2) for i in range(3))
+_C4 = tuple(tuple((_S4[tuple(sorted((i,) + t))], t, float(_perms(t))) for t in SYM3) for i in range(3))
+_P2 = tuple(float(_perms(t)) for t in SYM2)
+_P3 = tuple(float(_perms(t)) for t in SYM3)
+_P4 = tuple(float(_perms(t)) for t in SYM4)
+_E2 = tuple(float(a == b) for a, b in SYM2)
+# Kronecker deltas of the derivative tensors of 1/r (python constants inside the kernels).
+_D3 = tuple((float(b == c), float(a == c), float(a == b)) for a, b, c in SYM3)
+_D4 = tuple((float(c == d), float(b == d), float(b == c), float(a == d), float(a == c), float(a == b))
+            for a, b, c, d in SYM4)
+_DD4 = tuple(d[0] * d[5] + d[1] * d[4] + d[2] * d[3] for d in _D4)
+L_COLS = 1 + 3 + 6 + 10 + 15     # a local expansion: P0 | A0 (3) | A1 (6) | A2 (10) | A3 (15)
+
+
+@ti.func
+def _m2l(lbase, nl, cx, cy, cz, llist: ti.template(), eps2, quad: ti.template()):
+    """Local expansion about the bucket centre c of the nl nodes (com, mass, I) in llist[:, lbase:lbase+nl].
+
+    With R = c - com, s^2 = R^2 + eps^2 and D the derivative tensors of g = 1/s (eps = 0 for kernel
+    softening)::
+
+        D_i    = -R_i/s^3,    D_ij = 3 R_i R_j/s^5 - delta_ij/s^3,
+        D_ijk  = -15 R_i R_j R_k/s^7 + 3 (R_i delta_jk + R_j delta_ik + R_k delta_ij)/s^5,
+        D_ijkl = 105 R_i R_j R_k R_l/s^9 - 15 (R_i R_j delta_kl + 5 more pairs)/s^7
+                 + 3 (delta_ij delta_kl + delta_ik delta_jl + delta_il delta_jk)/s^5,
+
+    a node of mass M and second moment I has the potential -(M g + 1/2 I_jk D_jk g) (the quadrupole
+    expansion of :func:`_multipole`), whose Taylor series in the offset y = x - c of a target gives the
+    acceleration a_i(y) = A0_i + A1_ij y_j + 1/2 A2_ijk y_j y_k + 1/6 A3_ijkl y_j y_k y_l with
+
+        A0_i   = M D_i + 1/2 I_jk D_ijk        A1_il = M D_il + 1/2 I_jk D_ijkl
+        A2_ijk = M D_ijk                        A3_ijkl = M D_ijkl
+        P0     = -M/s + 1/2 (tr I/s^3 - 3 R.I.R/s^5)
+
+    and the potential phi(y) = P0 - A0.y - 1/2 y.A1.y - 1/6 A2.yyy - 1/24 A3.yyyy: the acceleration of the
+    monopole to third and of the quadrupole to first order in y, so that both truncation errors are of
+    fourth order in (r_node + r_bucket)/|R| relative to M/R^2, as is the source's hexadecapole (the octupole
+    left out of the node's expansion is third order, as in the per-particle multipoles).  The contraction,
+    written out::
+
+        1/2 I_jk D_ijkl = 52.5 (R.I.R) R_i R_l/s^9 + 1.5 (2 I_il + tr I delta_il)/s^5
+                          - 7.5 [2 R_i (I R)_l + 2 R_l (I R)_i + tr I R_i R_l + (R.I.R) delta_il]/s^7
+
+    (Cartesian multipole-to-local translation as in the fast multipole method of Greengard & Rokhlin 1987
+    and falcON: Dehnen 2000, ApJ 536, L39; Dehnen 2002, J. Comput. Phys. 179, 27, sec. 2.)  Returns the
+    L_COLS coefficients as one vector, summed over the list in its order.
+    """
+    loc = ti.Vector([0.0 for _ in ti.static(range(L_COLS))])
+    for e in range(lbase, lbase + nl):
+        rx = cx - llist[0, e]
+        ry = cy - llist[1, e]
+        rz = cz - llist[2, e]
+        r = ti.Vector([rx, ry, rz])
+        mass = llist[3, e]
+        inv = 1.0 / ti.sqrt(rx * rx + ry * ry + rz * rz + eps2)
+        inv2 = inv * inv
+        j3 = inv * inv2                  # powers of 1/s
+        j5 = j3 * inv2
+        j7 = j5 * inv2
+        j9 = j7 * inv2
+        m3 = mass * j3
+        m5 = mass * j5
+        m7 = mass * j7
+        m9 = mass * j9
+        p0 = -mass * inv
+        a0 = -m3 * r
+        a1 = ti.Vector([3.0 * m5 * r[SYM2[k][0]] * r[SYM2[k][1]] - _E2[k] * m3 for k in ti.static(range(6))])
+        a2 = ti.Vector([-15.0 * m7 * r[SYM3[k][0]] * r[SYM3[k][1]] * r[SYM3[k][2]]
+                        + 3.0 * m5 * (_D3[k][0] * r[SYM3[k][0]] + _D3[k][1] * r[SYM3[k][1]]
+                                      + _D3[k][2] * r[SYM3[k][2]])
+                        for k in ti.static(range(10))])
+        a3 = ti.Vector([105.0 * m9 * r[SYM4[k][0]] * r[SYM4[k][1]] * r[SYM4[k][2]] * r[SYM4[k][3]]
+                        - 15.0 * m7 * (_D4[k][0] * r[SYM4[k][0]] * r[SYM4[k][1]]
+                                       + _D4[k][1] * r[SYM4[k][0]] * r[SYM4[k][2]]
+                                       + _D4[k][2] * r[SYM4[k][0]] * r[SYM4[k][3]]
+                                       + _D4[k][3] * r[SYM4[k][1]] * r[SYM4[k][2]]
+                                       + _D4[k][4] * r[SYM4[k][1]] * r[SYM4[k][3]]
+                                       + _D4[k][5] * r[SYM4[k][2]] * r[SYM4[k][3]])
+                        + 3.0 * m5 * _DD4[k]
+                        for k in ti.static(range(15))])
+        if ti.static(quad):
+            mom = ti.Vector([llist[4 + q, e] for q in ti.static(range(6))])
+            ir = ti.Vector([mom[0] * rx + mom[3] * ry + mom[4] * rz, mom[3] * rx + mom[1] * ry + mom[5] * rz,
+                            mom[4] * rx + mom[5] * ry + mom[2] * rz])
+            rir = r.dot(ir)
+            tr = mom[0] + mom[1] + mom[2]
+            p0 += 0.5 * (tr * j3 - 3.0 * rir * j5)
+            a0 += j5 * ((1.5 * tr - 7.5 * rir * inv2) * r + 3.0 * ir)
+            a1 += ti.Vector([52.5 * rir * j9 * r[SYM2[k][0]] * r[SYM2[k][1]]
+                             - 7.5 * j7 * (2.0 * r[SYM2[k][0]] * ir[SYM2[k][1]] + 2.0 * r[SYM2[k][1]] * ir[SYM2[k][0]]
+                                           + tr * r[SYM2[k][0]] * r[SYM2[k][1]] + _E2[k] * rir)
+                             + 1.5 * j5 * (2.0 * mom[k] + _E2[k] * tr)
+                             for k in ti.static(range(6))])
+        loc += ti.Vector([p0] + [a0[d] for d in ti.static(range(3))] + [a1[q] for q in ti.static(range(6))]
+                         + [a2[q] for q in ti.static(range(10))] + [a3[q] for q in ti.static(range(15))])
+    return loc
+
+
+@ti.func
+def _l2p(loc, lo, hi, cx, cy, cz, xs: ti.template(), asort: ti.template()):
+    """Add the local expansion ``loc`` (see :func:`_m2l`) about c, evaluated at each bucket particle, to its
+    row of ``asort``: a_i = A0_i + A1_ij y_j + 1/2 A2_ijk y_j y_k + 1/6 A3_ijkl y_j y_k y_l and
+    phi = P0 - A0.y - 1/2 y.A1.y - 1/6 A2.yyy - 1/24 A3.yyyy, y = x - c."""
+    for i in range(lo, hi):
+        y = ti.Vector([xs[i, 0] - cx, xs[i, 1] - cy, xs[i, 2] - cz])
+        y2 = ti.Vector([y[SYM2[k][0]] * y[SYM2[k][1]] for k in ti.static(range(6))])
+        y3 = ti.Vector([y[SYM3[k][0]] * y[SYM3[k][1]] * y[SYM3[k][2]] for k in ti.static(range(10))])
+        y4 = ti.Vector([y3[_S3[SYM4[k][:3]]] * y[SYM4[k][3]] for k in ti.static(range(15))])
+        a = ti.Vector([0.0, 0.0, 0.0])
+        for d in ti.static(range(3)):
+            s1 = 0.0
+            for u in ti.static(range(3)):
+                s1 += loc[4 + _C2[d][u][0]] * y[u]
+            s2 = 0.0
+            for u in ti.static(range(6)):
+                s2 += _C3[d][u][2] * loc[10 + _C3[d][u][0]] * y2[u]
+            s3 = 0.0
+            for u in ti.static(range(10)):
+                s3 += _C4[d][u][2] * loc[20 + _C4[d][u][0]] * y3[u]
+            a[d] = loc[1 + d] + s1 + 0.5 * s2 + s3 / 6.0
+        q1 = 0.0
+        for d in ti.static(range(3)):
+            q1 += loc[1 + d] * y[d]
+        q2 = 0.0
+        for k in ti.static(range(6)):
+            q2 += _P2[k] * loc[4 + k] * y2[k]
+        q3 = 0.0
+        for k in ti.static(range(10)):
+            q3 += _P3[k] * loc[10 + k] * y3[k]
+        q4 = 0.0
+        for k in ti.static(range(15)):
+            q4 += _P4[k] * loc[20 + k] * y4[k]
+        asort[i, 0] = asort[i, 0] + a[0]
+        asort[i, 1] = asort[i, 1] + a[1]
+        asort[i, 2] = asort[i, 2] + a[2]
+        asort[i, 3] = asort[i, 3] + loc[0] - q1 - 0.5 * q2 - q3 / 6.0 - q4 / 24.0
+
+
 # Iterations per chunk of the walk's outer loop on the CPU (see walk_kernel): Taichi's CPU range-for makes
 # tasks of max(512, min(1024, N / (32 threads))) iterations, so 1024 puts one chunk in each task.
 CPU_GRAIN = 1024
@@ -483,9 +662,9 @@ def walk_kernel(n: ti.i32, nb: ti.i32, nchunk: ti.i32, mcap: ti.i32, pcap: ti.i3
                 ms: ti.types.ndarray(), hs: ti.types.ndarray(), brow: ti.types.ndarray(),
                 bfirst: ti.types.ndarray(), skip: ti.types.ndarray(), lo_row: ti.types.ndarray(),
                 wnode: ti.types.ndarray(), wmom: ti.types.ndarray(), mlist: ti.types.ndarray(),
-                plist: ti.types.ndarray(), pidx: ti.types.ndarray(), leaf_size: ti.i32, eps2: float,
-                mode: ti.template(), quad: ti.template(), asort: ti.types.ndarray(), stats: ti.types.ndarray(),
-                grain: ti.template()):
+                plist: ti.types.ndarray(), pidx: ti.types.ndarray(), llist: ti.types.ndarray(), lcap: ti.i32,
+                theta_l: float, leaf_size: ti.i32, eps2: float, mode: ti.template(), quad: ti.template(),
+                asort: ti.types.ndarray(), stats: ti.types.ndarray(), grain: ti.template()):
     """Group walk in two phases: per bucket, one stackless depth-first walk over the DFS rows builds an
     interaction list, then every particle of the bucket sums that list.
 
@@ -519,8 +698,10 @@ def walk_kernel(n: ti.i32, nb: ti.i32, nchunk: ti.i32, mcap: ti.i32, pcap: ti.i3
         c = t // grain
         mbase = c * mcap
         pbase = c * pcap
+        lbase = c * lcap
         n_mult = ti.i64(0)
         n_pair = ti.i64(0)
+        n_loc = ti.i64(0)
         for b in range(c * nb // nchunk, (c + 1) * nb // nchunk):
             br = brow[b]
             lo = bfirst[b]
@@ -533,24 +714,50 @@ def walk_kernel(n: ti.i32, nb: ti.i32, nchunk: ti.i32, mcap: ti.i32, pcap: ti.i3
             for i in range(lo, hi):
                 for q in ti.static(range(4)):
                     asort[i, q] = 0.0
+            cen = 0.5 * (blo + bhi)
+            r_b = 0.5 * (bhi - blo).norm()
+            tl2 = theta_l * theta_l
+            loc = ti.Vector([0.0 for _ in ti.static(range(L_COLS))])
             nm = 0
             npr = 0
+            nl = 0
+            nlb = 0                     # local-list entries of this bucket already flushed into loc
             cur = 0
             while cur < end:
                 nxt = skip[cur]
                 cnt = (nxt - cur + 1) // 2
                 com = ti.Vector([wnode[cur, W_COM], wnode[cur, W_COM + 1], wnode[cur, W_COM + 2]])
                 accept = False
+                local = False
                 if cnt > 1:
+                    dc = com - cen
+                    rr = wnode[cur, W_RAD] + r_b
+                    local = dc.dot(dc) * tl2 > rr * rr
                     gap = ti.max(blo - com, 0.0) + ti.max(com - bhi, 0.0)
-                    if gap.dot(gap) > wnode[cur, W_ROPEN2]:
+                    if local or gap.dot(gap) > wnode[cur, W_ROPEN2]:
                         sup = sup_b
                         if ti.static(mode == KERNEL):
                             sup += wnode[cur, W_HMAX]
                         for d in ti.static(range(3)):
                             if blo[d] > wnode[cur, W_BOX + 3 + d] + sup or bhi[d] < wnode[cur, W_BOX + d] - sup:
                                 accept = True
-                if accept:
+                    local = local and accept
+                if local:
+                    if nl == lcap:
+                        loc += _m2l(lbase, nl, cen[0], cen[1], cen[2], llist, eps2, quad)
+                        n_loc += nl
+                        nlb += nl
+                        nl = 0
+                    e = lbase + nl
+                    for d in ti.static(range(3)):
+                        llist[d, e] = com[d]
+                    llist[3, e] = wnode[cur, W_MASS]
+                    if ti.static(quad):
+                        for q in ti.static(range(6)):
+                            llist[4 + q, e] = wmom[cur, q]
+                    nl += 1
+                    cur = nxt
+                elif accept:
                     if nm == mcap:
                         _flush(mbase, pbase, nm, 0, lo, hi, xs, hs, mlist, plist, pidx, eps2, mode, quad, asort)
                         n_mult += nm * (hi - lo)
@@ -584,8 +791,13 @@ def walk_kernel(n: ti.i32, nb: ti.i32, nchunk: ti.i32, mcap: ti.i32, pcap: ti.i3
             _flush(mbase, pbase, nm, npr, lo, hi, xs, hs, mlist, plist, pidx, eps2, mode, quad, asort)
             n_mult += nm * (hi - lo)
             n_pair += npr * (hi - lo)
+            if nl > 0 or nlb > 0:
+                loc += _m2l(lbase, nl, cen[0], cen[1], cen[2], llist, eps2, quad)
+                _l2p(loc, lo, hi, cen[0], cen[1], cen[2], xs, asort)
+            n_loc += nl
         stats[c, 0] = n_mult
         stats[c, 1] = n_pair
+        stats[c, 2] = n_loc
 
 
 @ti.kernel
