@@ -32,6 +32,10 @@ LIST_CAP = (512, 1024)         # multipole and particle entries of one chunk's l
 CUDA_LIST_CAP = (64, 128)
 LOCAL_CAP = 256                # local-expansion (far node) entries of one chunk's list (CPU)
 CUDA_LOCAL_CAP = 32
+SUPER_SIZE = 256     # particles per super-bucket (the first walk level; at least group_size)
+PEND_RADIUS = 2.0    # a node the super-bucket cannot expand is left to its buckets once r_node <= this x r_S
+PEND_CAP = 1024                # pending ranges of one chunk (CPU); a walk that needs more leaves the rest
+CUDA_PEND_CAP = 64             # of the tree to its buckets
 
 
 class TreeGravity:
@@ -54,13 +58,24 @@ class TreeGravity:
     Portegies Zwart 2012, J. Comput. Phys.): the walk of a bucket only writes an interaction list (accepted
     nodes' com, mass and second moment; the particles of opened leaves), by columns into per-chunk
     scratch; then every particle of the bucket sums that list in registers, in branch-free loops the
-    compiler vectorises (SIMD).  :meth:`interactions`
-    counts the multipole and pair interactions of the last walk.  ``theta = 0`` opens every node (exact
-    direct summation); ``group_size = 1`` is the classical per-particle walk.  Softening as in
+    compiler vectorises (SIMD).
+
+    Far nodes do not go into the lists but into *local expansions* (the cell-cell part of a dual-tree walk /
+    fast multipole method: Dehnen 2000, ApJ 536, L39; Dehnen 2002, J. Comput. Phys. 179, 27): a node with
+    |com - c| theta_L > r_node + r_group (c the centre of the group's box, r_group its half diagonal,
+    r_node the node's radius about its com; theta_L = min(local_ratio x theta, THETA_L_MAX)) and outside the
+    softening support of the whole group adds its monopole and quadrupole field, as a Taylor series about c
+    (acceleration to third order in the offset), to one expansion per group, evaluated by each particle in
+    O(1).  The walk has two levels: a super-bucket (the largest nodes with at most SUPER_SIZE particles)
+    collects its far field into its expansion and leaves the rest of the tree, as a list of row ranges, to
+    its buckets, which walk only those (see :func:`tree.walk_kernel`).  ``local_ratio = 0`` turns the
+    expansions off (the single-level group walk).  :meth:`interactions` counts the multipole and pair
+    interactions of the last walk, :meth:`local_interactions` the node-to-expansion terms.  ``theta = 0``
+    opens every node (exact direct summation); ``group_size = 1`` is the classical per-particle walk.  Softening as in
     :class:`taisph.gravity.DirectGravity`.  Only the first ``n`` entries of the arrays are used; ``capacity``
     bounds n and sizes the internal arrays.
-    Defaults (theta, group_size, leaf_size) = (0.6, 32, 4): RMS force error below pytreegrav's at
-    theta = 0.5 on the same particles (benchmarks/README.md).
+    Defaults (theta, group_size, leaf_size, local_ratio) = (0.6, 32, 4, 0.8): RMS force error below
+    pytreegrav's at theta = 0.5 on the same particles (benchmarks/README.md).
     """
 
     def __init__(self, capacity: int, theta: float = THETA, G: float = 6.674e-11, quadrupole: bool = True,
@@ -113,6 +128,11 @@ class TreeGravity:
         self._bstart = ti.ndarray(ti.i32, shape=(cap,))
         self._brow = ti.ndarray(ti.i32, shape=(cap,))
         self._bfirst = ti.ndarray(ti.i32, shape=(cap,))
+        self._sbrow = ti.ndarray(ti.i32, shape=(cap,))
+        self._sbfirst = ti.ndarray(ti.i32, shape=(cap,))
+        self._sbb = ti.ndarray(ti.i32, shape=(cap + 1,))
+        self._nsb = 0
+        self._pend = None
         self._nbuf = ti.ndarray(ti.i32, shape=(1,))
         self._nb = 0
         self._nchunk = 0
@@ -209,7 +229,18 @@ class TreeGravity:
         self._nbuf.fill(0)
         tree.compact_buckets_kernel(n, self._bstart, self._brow, self._bfirst, self._nbuf)
         self._nb = int(self._nbuf.to_numpy()[0])
-        self._ensure_scratch(self._nb)
+        ssize = max(SUPER_SIZE, self.group_size)
+        tree.bucket_kernel(n, ssize, self._rng, self._parent, self._pre, self._bstart)
+        self._nbuf.fill(0)
+        tree.compact_buckets_kernel(n, self._bstart, self._sbrow, self._sbfirst, self._nbuf)
+        self._nsb = int(self._nbuf.to_numpy()[0])
+        # buckets nest in super-buckets (both are nodes, count(bucket) <= count(super-bucket)): the buckets
+        # of super-bucket s are sbb[s] .. sbb[s+1]-1
+        bfirst = self._bfirst.to_numpy()[:self._nb]
+        sbfirst = self._sbfirst.to_numpy()[:self._nsb]
+        sbb = np.append(np.searchsorted(bfirst, sbfirst), self._nb).astype(np.int32)
+        self._sbb.from_numpy(np.concatenate((sbb, np.zeros(self.capacity + 1 - len(sbb), np.int32))))
+        self._ensure_scratch(self._nsb)
         if self.rebuild_interval > 1 and n > 1:
             tree.copy_positions_kernel(n, self._xs, self._xref)
             bb = self._bb.to_numpy()
@@ -220,10 +251,10 @@ class TreeGravity:
     def _ensure_scratch(self, nb: int) -> None:
         """Interaction-list scratch for the walk: nchunk chunks of (mcap, pcap) entries (grown, never shrunk)."""
         if tree._is_cuda():
-            nchunk, (mcap, pcap), lcap = nb, CUDA_LIST_CAP, CUDA_LOCAL_CAP
+            nchunk, (mcap, pcap), lcap, qcap = nb, CUDA_LIST_CAP, CUDA_LOCAL_CAP, CUDA_PEND_CAP
         else:
-            nchunk, (mcap, pcap), lcap = min(nb, CPU_CHUNKS), LIST_CAP, LOCAL_CAP
-        self._lcap = lcap
+            nchunk, (mcap, pcap), lcap, qcap = min(nb, CPU_CHUNKS), LIST_CAP, LOCAL_CAP, PEND_CAP
+        self._lcap, self._qcap = lcap, max(qcap, 2)
         self._nchunk = max(nchunk, 1)
         self._mcap, self._pcap = mcap, max(pcap, self.leaf_size)     # a whole leaf fits the particle list
         real = runtime.current().real
@@ -232,6 +263,8 @@ class TreeGravity:
         if self._plist is None or self._plist.shape[1] < self._nchunk * self._pcap:
             self._plist = ti.ndarray(real, shape=(tree.P_COLS, self._nchunk * self._pcap))
             self._pidx = ti.ndarray(ti.i32, shape=(self._nchunk * self._pcap,))
+        if self._pend is None or self._pend.shape[0] < self._nchunk * self._qcap:
+            self._pend = ti.ndarray(ti.i32, shape=(self._nchunk * self._qcap, 2))
         if self._llist is None or self._llist.shape[1] < self._nchunk * self._lcap:
             self._llist = ti.ndarray(real, shape=(tree.M_COLS, self._nchunk * self._lcap))
         if self._stats is None or self._stats.shape[0] < self._nchunk:
@@ -248,8 +281,9 @@ class TreeGravity:
         self._last_energy = None
         if n == 0:
             return
-        tree.walk_kernel(n, self._nb, self._nchunk, self._mcap, self._pcap, self._xs, self._ms, self._hs,
-                         self._brow, self._bfirst, self._skip, self._lo_row, self._wnode, self._wmom, self._mlist,
+        tree.walk_kernel(n, self._nsb, self._nchunk, self._mcap, self._pcap, self._xs, self._ms, self._hs,
+                         self._brow, self._bfirst, self._sbrow, self._sbb, self._pend, self._qcap, self.group_size,
+                         PEND_RADIUS, self._skip, self._lo_row, self._wnode, self._wmom, self._mlist,
                          self._plist, self._pidx, self._llist, self._lcap, self.theta_local,
                          self.leaf_size, self.eps ** 2, self.mode, self.quadrupole,
                          self._asort, self._stats, 1 if tree._is_cuda() else tree.CPU_GRAIN)

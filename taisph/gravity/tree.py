@@ -658,32 +658,54 @@ CPU_GRAIN = 1024
 
 
 @ti.kernel
-def walk_kernel(n: ti.i32, nb: ti.i32, nchunk: ti.i32, mcap: ti.i32, pcap: ti.i32, xs: ti.types.ndarray(),
+def walk_kernel(n: ti.i32, nsb: ti.i32, nchunk: ti.i32, mcap: ti.i32, pcap: ti.i32, xs: ti.types.ndarray(),
                 ms: ti.types.ndarray(), hs: ti.types.ndarray(), brow: ti.types.ndarray(),
-                bfirst: ti.types.ndarray(), skip: ti.types.ndarray(), lo_row: ti.types.ndarray(),
+                bfirst: ti.types.ndarray(), sbrow: ti.types.ndarray(), sbb: ti.types.ndarray(),
+                pend: ti.types.ndarray(), qcap: ti.i32, group_size: ti.i32, pend_rad: float,
+                skip: ti.types.ndarray(), lo_row: ti.types.ndarray(),
                 wnode: ti.types.ndarray(), wmom: ti.types.ndarray(), mlist: ti.types.ndarray(),
                 plist: ti.types.ndarray(), pidx: ti.types.ndarray(), llist: ti.types.ndarray(), lcap: ti.i32,
                 theta_l: float, leaf_size: ti.i32, eps2: float, mode: ti.template(), quad: ti.template(),
                 asort: ti.types.ndarray(), stats: ti.types.ndarray(), grain: ti.template()):
-    """Group walk in two phases: per bucket, one stackless depth-first walk over the DFS rows builds an
-    interaction list, then every particle of the bucket sums that list.
+    """Two-level group walk with local expansions: per super-bucket S a walk that collects the far field of
+    S into one local expansion and leaves the rest of the tree to its buckets as a list of DFS row ranges;
+    per bucket B of S a walk of those ranges that builds B's local expansion and an interaction list, then
+    every particle of B sums the list and evaluates both expansions.
 
-    For a bucket B (box [b_lo, b_hi], largest smoothing length h_B) a node is accepted as a multipole for
-    every particle of B when the distance from the node's com to the box exceeds r_open = l/theta +
-    |com - centre| (so it does for each particle: the per-particle Barnes-Hut criterion holds a fortiori)
-    *and* the box is disjoint from the node's box inflated by h_B + h_max(node) (kernel softening: every pair
-    is then beyond 2 h_ij, where the Newtonian multipole is exact in the softening).  The particles of an
-    opened node with at most ``leaf_size`` particles go to the list one by one, summed pair by pair
-    (softened), self pair left out.  An accepted node's com, mass and second moment are copied into the
-    list, so the evaluation streams contiguous memory (see :func:`_flush`).
+    Super-bucket S (the largest nodes with at most SUPER_SIZE particles, box [s_lo, s_hi], centre c_S =
+    box centre, radius r_S = half its diagonal, largest smoothing length h_S), walked from the root: a node
+    (com, radius r_node about its com, see W_RAD) with |com - c_S| theta_L > r_node + r_S whose box inflated
+    by h_S + h_max(node) is disjoint from S's box goes into S's local expansion (:func:`_m2l`; the
+    expansion converges for every target in S and no pair is within the softening support).  A node that
+    is not, but has at most ``group_size`` particles, or r_node <= ``pend_rad`` r_S, or is a multipole for
+    the whole of S (the criterion below on S's box, which then holds for each bucket of S), is *pending*:
+    its row range [row, skip) is left to the buckets (adjacent ranges merged).  Any other node is opened.
+    ``qcap`` ranges per chunk; when they run out, the last one is the rest of the tree from the current
+    row (any remaining rows are a valid walk range), so any walk fits.
 
-    The buckets are split into ``nchunk`` contiguous chunks, one per outer (parallel) iteration, each with
-    its own list scratch (``mcap`` multipole and ``pcap`` particle columns); a list that fills up is
+    Bucket B (box [b_lo, b_hi], centre c_B, radius r_B, h_B), walked over S's pending ranges in order: a
+    node goes into B's local expansion by the same criterion with (c_B, r_B, h_B); else it is accepted as a
+    multipole for every particle of B when the distance from the node's com to B's box exceeds r_open =
+    l/theta + |com - centre| (so it does for each particle: the per-particle Barnes-Hut criterion holds a
+    fortiori) *and* the box is disjoint from the node's box inflated by h_B + h_max(node) (kernel softening:
+    every pair is then beyond 2 h_ij, where the Newtonian multipole is exact in the softening).  The
+    particles of an opened node with at most ``leaf_size`` particles go to the list one by one, summed pair
+    by pair (softened), self pair left out.  An accepted node's com, mass and second moment are copied into
+    the list, so the evaluation streams contiguous memory (see :func:`_flush`); the nodes of a local
+    expansion likewise into ``llist`` (``lcap`` columns per chunk), summed into the expansion's
+    coefficients whenever full.  Each particle of B then adds B's and S's expansions (:func:`_l2p`).  Every
+    node of the tree thus acts on every particle exactly once, through S's expansion, B's, B's multipole
+    list or B's pair list.  theta_L = 0: no local expansions (S's walk only splits the tree), the
+    single-level group walk with the same interactions.
+
+    The super-buckets are split into ``nchunk`` contiguous chunks, one per outer (parallel) iteration, each
+    with its own list scratch (``mcap`` multipole and ``pcap`` particle columns); a list that fills up is
     evaluated and emptied (so any walk fits).  Each bucket accumulates into its own rows of ``asort``
     (sorted order, columns a_x a_y a_z phi, per G) in a fixed order: a bucket's result depends neither on
     the others nor on the thread count (bit-reproducible).  With group size 1 every bucket is one particle:
-    the classical per-particle walk.  stats[c] = (multipole, pair) interactions summed by chunk c (the self
-    pair counted).
+    the classical per-particle walk.  stats[c] = (multipole, pair, local) interactions summed by chunk c
+    (the self pair counted; local: node-to-expansion terms of S's and B's).  ``sbb[s] .. sbb[s+1]-1`` are
+    the buckets of super-bucket s.
 
     ``grain``: the outer loop runs over nchunk x grain iterations of which every grain-th walks chunk
     t / grain.  Taichi's CPU backend gives each thread-pool task at least 512 consecutive iterations of a
@@ -692,6 +714,7 @@ def walk_kernel(n: ti.i32, nb: ti.i32, nchunk: ti.i32, mcap: ti.i32, pcap: ti.i3
     holds one chunk and the threads share the chunks dynamically.  grain = 1 on CUDA.
     """
     end = 2 * n - 1
+    tl2 = theta_l * theta_l
     for t in range(nchunk * grain):
         if t % grain != 0:
             continue
@@ -699,102 +722,178 @@ def walk_kernel(n: ti.i32, nb: ti.i32, nchunk: ti.i32, mcap: ti.i32, pcap: ti.i3
         mbase = c * mcap
         pbase = c * pcap
         lbase = c * lcap
+        qbase = c * qcap
         n_mult = ti.i64(0)
         n_pair = ti.i64(0)
         n_loc = ti.i64(0)
-        for b in range(c * nb // nchunk, (c + 1) * nb // nchunk):
-            br = brow[b]
-            lo = bfirst[b]
-            hi = lo + (skip[br] - br + 1) // 2
-            sup_b = 0.0
+        for sb in range(c * nsb // nchunk, (c + 1) * nsb // nchunk):
+            # -- phase 0, the super-bucket S: its local expansion and the pending ranges of its buckets
+            sr = sbrow[sb]
+            sup_s = 0.0
             if ti.static(mode == KERNEL):
-                sup_b = wnode[br, W_HMAX]
-            blo = ti.Vector([wnode[br, W_BOX + 0], wnode[br, W_BOX + 1], wnode[br, W_BOX + 2]])
-            bhi = ti.Vector([wnode[br, W_BOX + 3], wnode[br, W_BOX + 4], wnode[br, W_BOX + 5]])
-            for i in range(lo, hi):
-                for q in ti.static(range(4)):
-                    asort[i, q] = 0.0
-            cen = 0.5 * (blo + bhi)
-            r_b = 0.5 * (bhi - blo).norm()
-            tl2 = theta_l * theta_l
-            loc = ti.Vector([0.0 for _ in ti.static(range(L_COLS))])
-            nm = 0
-            npr = 0
+                sup_s = wnode[sr, W_HMAX]
+            slo = ti.Vector([wnode[sr, W_BOX + 0], wnode[sr, W_BOX + 1], wnode[sr, W_BOX + 2]])
+            shi = ti.Vector([wnode[sr, W_BOX + 3], wnode[sr, W_BOX + 4], wnode[sr, W_BOX + 5]])
+            scen = 0.5 * (slo + shi)
+            r_s = 0.5 * (shi - slo).norm()
+            r_pend = pend_rad * r_s
+            sloc = ti.Vector([0.0 for _ in ti.static(range(L_COLS))])
             nl = 0
-            nlb = 0                     # local-list entries of this bucket already flushed into loc
+            nls = 0
+            npend = 0
             cur = 0
             while cur < end:
                 nxt = skip[cur]
+                if npend == qcap - 1:                  # last slot: the rest of the tree, unresolved
+                    pend[qbase + npend, 0] = cur
+                    pend[qbase + npend, 1] = end
+                    npend += 1
+                    break
                 cnt = (nxt - cur + 1) // 2
-                com = ti.Vector([wnode[cur, W_COM], wnode[cur, W_COM + 1], wnode[cur, W_COM + 2]])
-                accept = False
                 local = False
                 if cnt > 1:
-                    dc = com - cen
-                    rr = wnode[cur, W_RAD] + r_b
-                    local = dc.dot(dc) * tl2 > rr * rr
-                    gap = ti.max(blo - com, 0.0) + ti.max(com - bhi, 0.0)
-                    if local or gap.dot(gap) > wnode[cur, W_ROPEN2]:
-                        sup = sup_b
+                    com = ti.Vector([wnode[cur, W_COM], wnode[cur, W_COM + 1], wnode[cur, W_COM + 2]])
+                    dc = com - scen
+                    rr = wnode[cur, W_RAD] + r_s
+                    if dc.dot(dc) * tl2 > rr * rr:
+                        sup = sup_s
                         if ti.static(mode == KERNEL):
                             sup += wnode[cur, W_HMAX]
                         for d in ti.static(range(3)):
-                            if blo[d] > wnode[cur, W_BOX + 3 + d] + sup or bhi[d] < wnode[cur, W_BOX + d] - sup:
-                                accept = True
-                    local = local and accept
-                if local:
-                    if nl == lcap:
-                        loc += _m2l(lbase, nl, cen[0], cen[1], cen[2], llist, eps2, quad)
-                        n_loc += nl
-                        nlb += nl
-                        nl = 0
-                    e = lbase + nl
-                    for d in ti.static(range(3)):
-                        llist[d, e] = com[d]
-                    llist[3, e] = wnode[cur, W_MASS]
-                    if ti.static(quad):
-                        for q in ti.static(range(6)):
-                            llist[4 + q, e] = wmom[cur, q]
-                    nl += 1
-                    cur = nxt
-                elif accept:
-                    if nm == mcap:
-                        _flush(mbase, pbase, nm, 0, lo, hi, xs, hs, mlist, plist, pidx, eps2, mode, quad, asort)
-                        n_mult += nm * (hi - lo)
-                        nm = 0
-                    e = mbase + nm
-                    for d in ti.static(range(3)):
-                        mlist[d, e] = com[d]
-                    mlist[3, e] = wnode[cur, W_MASS]
-                    if ti.static(quad):
-                        for q in ti.static(range(6)):
-                            mlist[4 + q, e] = wmom[cur, q]
-                    nm += 1
-                    cur = nxt
-                elif cnt <= leaf_size:
-                    if npr + cnt > pcap:
-                        _flush(mbase, pbase, 0, npr, lo, hi, xs, hs, mlist, plist, pidx, eps2, mode, quad, asort)
-                        n_pair += npr * (hi - lo)
-                        npr = 0
-                    jlo = lo_row[cur]
-                    for j in range(jlo, jlo + cnt):
-                        e = pbase + npr
+                            if slo[d] > wnode[cur, W_BOX + 3 + d] + sup or shi[d] < wnode[cur, W_BOX + d] - sup:
+                                local = True
+                    if local:
+                        if nl == lcap:
+                            sloc += _m2l(lbase, nl, scen[0], scen[1], scen[2], llist, eps2, quad)
+                            nls += nl
+                            nl = 0
+                        e = lbase + nl
                         for d in ti.static(range(3)):
-                            plist[d, e] = xs[j, d]
-                        plist[3, e] = ms[j]
-                        plist[4, e] = hs[j]
-                        pidx[e] = j
-                        npr += 1
+                            llist[d, e] = com[d]
+                        llist[3, e] = wnode[cur, W_MASS]
+                        if ti.static(quad):
+                            for q in ti.static(range(6)):
+                                llist[4 + q, e] = wmom[cur, q]
+                        nl += 1
+                pending = cnt <= group_size or wnode[cur, W_RAD] <= r_pend
+                if not local and not pending:          # a multipole for every bucket of S: their walks decide
+                    com = ti.Vector([wnode[cur, W_COM], wnode[cur, W_COM + 1], wnode[cur, W_COM + 2]])
+                    gap = ti.max(slo - com, 0.0) + ti.max(com - shi, 0.0)
+                    pending = gap.dot(gap) > wnode[cur, W_ROPEN2]
+                if local:
+                    cur = nxt
+                elif pending:
+                    if npend > 0 and pend[qbase + npend - 1, 1] == cur:
+                        pend[qbase + npend - 1, 1] = nxt      # adjacent to the last range: extend it
+                    else:
+                        pend[qbase + npend, 0] = cur
+                        pend[qbase + npend, 1] = nxt
+                        npend += 1
                     cur = nxt
                 else:
                     cur += 1
-            _flush(mbase, pbase, nm, npr, lo, hi, xs, hs, mlist, plist, pidx, eps2, mode, quad, asort)
-            n_mult += nm * (hi - lo)
-            n_pair += npr * (hi - lo)
-            if nl > 0 or nlb > 0:
-                loc += _m2l(lbase, nl, cen[0], cen[1], cen[2], llist, eps2, quad)
-                _l2p(loc, lo, hi, cen[0], cen[1], cen[2], xs, asort)
-            n_loc += nl
+            if nl > 0 or nls > 0:
+                sloc += _m2l(lbase, nl, scen[0], scen[1], scen[2], llist, eps2, quad)
+            n_loc += nls + nl
+            s_local = nl > 0 or nls > 0
+            for b in range(sbb[sb], sbb[sb + 1]):
+                # -- phases 1 and 2, a bucket B of S: walk of the pending ranges, then the lists
+                br = brow[b]
+                lo = bfirst[b]
+                hi = lo + (skip[br] - br + 1) // 2
+                sup_b = 0.0
+                if ti.static(mode == KERNEL):
+                    sup_b = wnode[br, W_HMAX]
+                blo = ti.Vector([wnode[br, W_BOX + 0], wnode[br, W_BOX + 1], wnode[br, W_BOX + 2]])
+                bhi = ti.Vector([wnode[br, W_BOX + 3], wnode[br, W_BOX + 4], wnode[br, W_BOX + 5]])
+                for i in range(lo, hi):
+                    for q in ti.static(range(4)):
+                        asort[i, q] = 0.0
+                cen = 0.5 * (blo + bhi)
+                r_b = 0.5 * (bhi - blo).norm()
+                loc = ti.Vector([0.0 for _ in ti.static(range(L_COLS))])
+                nm = 0
+                npr = 0
+                nl = 0
+                nlb = 0                     # local-list entries of this bucket already flushed into loc
+                for iq in range(npend):
+                    cur = pend[qbase + iq, 0]
+                    qend = pend[qbase + iq, 1]
+                    while cur < qend:
+                        nxt = skip[cur]
+                        cnt = (nxt - cur + 1) // 2
+                        com = ti.Vector([wnode[cur, W_COM], wnode[cur, W_COM + 1], wnode[cur, W_COM + 2]])
+                        accept = False
+                        local = False
+                        if cnt > 1:
+                            dc = com - cen
+                            rr = wnode[cur, W_RAD] + r_b
+                            local = dc.dot(dc) * tl2 > rr * rr
+                            gap = ti.max(blo - com, 0.0) + ti.max(com - bhi, 0.0)
+                            if local or gap.dot(gap) > wnode[cur, W_ROPEN2]:
+                                sup = sup_b
+                                if ti.static(mode == KERNEL):
+                                    sup += wnode[cur, W_HMAX]
+                                for d in ti.static(range(3)):
+                                    if blo[d] > wnode[cur, W_BOX + 3 + d] + sup or bhi[d] < wnode[cur, W_BOX + d] - sup:
+                                        accept = True
+                            local = local and accept
+                        if local:
+                            if nl == lcap:
+                                loc += _m2l(lbase, nl, cen[0], cen[1], cen[2], llist, eps2, quad)
+                                n_loc += nl
+                                nlb += nl
+                                nl = 0
+                            e = lbase + nl
+                            for d in ti.static(range(3)):
+                                llist[d, e] = com[d]
+                            llist[3, e] = wnode[cur, W_MASS]
+                            if ti.static(quad):
+                                for q in ti.static(range(6)):
+                                    llist[4 + q, e] = wmom[cur, q]
+                            nl += 1
+                            cur = nxt
+                        elif accept:
+                            if nm == mcap:
+                                _flush(mbase, pbase, nm, 0, lo, hi, xs, hs, mlist, plist, pidx, eps2, mode, quad, asort)
+                                n_mult += nm * (hi - lo)
+                                nm = 0
+                            e = mbase + nm
+                            for d in ti.static(range(3)):
+                                mlist[d, e] = com[d]
+                            mlist[3, e] = wnode[cur, W_MASS]
+                            if ti.static(quad):
+                                for q in ti.static(range(6)):
+                                    mlist[4 + q, e] = wmom[cur, q]
+                            nm += 1
+                            cur = nxt
+                        elif cnt <= leaf_size:
+                            if npr + cnt > pcap:
+                                _flush(mbase, pbase, 0, npr, lo, hi, xs, hs, mlist, plist, pidx, eps2, mode, quad,
+                                       asort)
+                                n_pair += npr * (hi - lo)
+                                npr = 0
+                            jlo = lo_row[cur]
+                            for j in range(jlo, jlo + cnt):
+                                e = pbase + npr
+                                for d in ti.static(range(3)):
+                                    plist[d, e] = xs[j, d]
+                                plist[3, e] = ms[j]
+                                plist[4, e] = hs[j]
+                                pidx[e] = j
+                                npr += 1
+                            cur = nxt
+                        else:
+                            cur += 1
+                _flush(mbase, pbase, nm, npr, lo, hi, xs, hs, mlist, plist, pidx, eps2, mode, quad, asort)
+                n_mult += nm * (hi - lo)
+                n_pair += npr * (hi - lo)
+                if nl > 0 or nlb > 0:
+                    loc += _m2l(lbase, nl, cen[0], cen[1], cen[2], llist, eps2, quad)
+                    _l2p(loc, lo, hi, cen[0], cen[1], cen[2], xs, asort)
+                if s_local:
+                    _l2p(sloc, lo, hi, scen[0], scen[1], scen[2], xs, asort)
+                n_loc += nl
         stats[c, 0] = n_mult
         stats[c, 1] = n_pair
         stats[c, 2] = n_loc
