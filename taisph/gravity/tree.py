@@ -455,7 +455,7 @@ def _flush(mbase, pbase, nm, npr, lo, hi, xs: ti.template(), hs: ti.template(), 
 def _pair_kernel_branchless(r2, h):
     """:func:`taisph.gravity.softening.cubic_spline_softening` written with selects instead of branches
     (the same pieces; every piece is evaluated, safe arguments where it is not the one selected), so that a
-    loop over pairs vectorises.  Returns (phi'(r)/r, phi(r)); (0, 0) for r = 0 outside the support (h = 0).
+    loop over pairs vectorises; 1/q is h/r (one square root and two divisions per pair).  Returns (phi'(r)/r, phi(r)); (0, 0) for r = 0 outside the support (h = 0).
     """
     far = r2 >= 4.0 * h * h
     pos = r2 > 0.0
@@ -466,11 +466,11 @@ def _pair_kernel_branchless(r2, h):
     q2 = q * q
     q3 = q2 * q
     inv_h3 = inv_h * inv_h * inv_h
-    qo = ti.max(q, 0.5)                          # the outer piece is used only for q >= 1
+    inv_q = ti.min(hs * inv_r, 2.0)              # 1/q = h/r, used by the outer piece only (q >= 1)
     f_in = (4.0 / 3.0 - 1.2 * q2 + 0.5 * q3) * inv_h3
     p_in = (2.0 / 3.0 * q2 - 0.3 * q2 * q2 + 0.1 * q2 * q3 - 1.4) * inv_h
-    f_out = (8.0 / 3.0 - 3.0 * q + 1.2 * q2 - q3 / 6.0 - 1.0 / (15.0 * qo * qo * qo)) * inv_h3
-    p_out = (4.0 / 3.0 * q2 - q3 + 0.3 * q2 * q2 - q2 * q3 / 30.0 - 1.6 + 1.0 / (15.0 * qo)) * inv_h
+    f_out = (8.0 / 3.0 - 3.0 * q + 1.2 * q2 - q3 / 6.0 - inv_q * inv_q * inv_q / 15.0) * inv_h3
+    p_out = (4.0 / 3.0 * q2 - q3 + 0.3 * q2 * q2 - q2 * q3 / 30.0 - 1.6 + inv_q / 15.0) * inv_h
     f_k = ti.select(q < 1.0, f_in, f_out)
     p_k = ti.select(q < 1.0, p_in, p_out)
     f_n = ti.select(pos, inv_r * inv_r * inv_r, 0.0)
