@@ -42,7 +42,7 @@ with contextlib.redirect_stdout(sys.stderr):      # Taichi prints its banner on 
 
     import taisph.runtime as runtime
     from taisph.gravity import DirectGravity, TreeGravity
-    from taisph.gravity.barnes_hut import GROUP_SIZE, LEAF_SIZE, THETA
+    from taisph.gravity.barnes_hut import GROUP_SIZE, LEAF_SIZE, LOCAL_RATIO, THETA
     from taisph.gravity.softening import KERNEL, pair
 
 NS = (1_000, 3_000, 10_000, 30_000, 100_000, 300_000, 1_000_000)
@@ -125,7 +125,8 @@ def _crossover(ns, tree_t, direct_t) -> float | None:
 def _measure(n: int, args, rt, rng: np.random.Generator, direct_fit, notes: list) -> dict:
     """One row of the table: tree build/walk times and errors, direct time (measured or extrapolated)."""
     x, m, h, acc, pot = _arrays(n, rng, rt.real)
-    tg = TreeGravity(n, theta=args.theta, G=1.0, leaf_size=args.leaf_size, group_size=args.group_size)
+    tg = TreeGravity(n, theta=args.theta, G=1.0, leaf_size=args.leaf_size, group_size=args.group_size,
+                     local_ratio=args.local_ratio)
     rep = args.repeat if n <= 100_000 else 1
     if rep > 1:
         tg.compute(x, m, h, acc, pot)             # warm-up: compiles what this size needs
@@ -163,6 +164,8 @@ def main() -> None:
     ap.add_argument("--theta", type=float, default=THETA)
     ap.add_argument("--leaf-size", type=int, default=LEAF_SIZE)
     ap.add_argument("--group-size", type=int, default=GROUP_SIZE)
+    ap.add_argument("--local-ratio", type=float, default=LOCAL_RATIO,
+                    help="local-expansion opening angle over theta (0: no local expansions)")
     ap.add_argument("--monopole", action="store_true", help="taisph without quadrupoles")
     ap.add_argument("--peer", action="store_true", help="compare with pytreegrav (see the module docstring)")
     ap.add_argument("--out", default=None, help="also write the JSON to this file")
@@ -265,7 +268,7 @@ def _peer_row(n: int, ics: str, args) -> dict:
     h = np.full(n, 1.2 * (4.0 * math.pi / 3.0 / n) ** (1.0 / 3.0))
     acc, pot = np.zeros((n, 3)), np.zeros(n)
     tg = TreeGravity(n, theta=args.theta, G=1.0, leaf_size=args.leaf_size, group_size=args.group_size,
-                     quadrupole=not args.monopole)
+                     quadrupole=not args.monopole, local_ratio=args.local_ratio)
     tg.build(xn, m, h)
     tg.walk(acc, pot)                                               # warm-up (compilation)
     load0 = os.getloadavg()[0]
@@ -295,6 +298,7 @@ def _peer_row(n: int, ics: str, args) -> dict:
         "speed_ratio": t_ptg / t_tree, "exact_sums_agree": _rms_rel(a_ref_ptg, a_ref),
         "taisph_cpu_s": cpu[0], "pytreegrav_cpu_s": cpu[1], "cpu_ratio": cpu[1] / cpu[0],
         "taisph_multipoles_per_particle": n_mult / n, "taisph_pairs_per_particle": n_pair / n,
+        "taisph_local_terms_per_particle": tg.local_interactions() / n,
         "load_average_1min": [load0, load1],
     }
 
@@ -313,7 +317,7 @@ def peer(args, rt) -> dict:
         "device": rt.describe(), "peer": f"pytreegrav {version('pytreegrav')}, theta 0.5, method tree, "
         "monopole, parallel (Numba threads)",
         "taisph": {"theta": args.theta, "group_size": args.group_size, "leaf_size": args.leaf_size,
-                   "quadrupole": not args.monopole},
+                   "quadrupole": not args.monopole, "local_ratio": args.local_ratio},
         "ics": "Plummer sphere (a = 1, r < 20) and uniform ball (R = 1), equal masses, kernel softening "
                "h = 1.2 (4 pi / 3 N)^(1/3)",
         "timing": f"wall clock, median of {args.repeat} calls (1 above N = 1e5) after a warm-up call; "
