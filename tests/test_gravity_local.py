@@ -51,17 +51,20 @@ def _le_errors(dist: float, rs: float, rt: float, quad: bool = True) -> tuple[fl
 
 
 def test_local_expansion_orders():
-    """Against direct sums: a point source, targets spread (radius 1): the acceleration error falls as
-    (r/d)^4 and the potential error as (r/d)^5 (the monopole's expansion is third order in y for the
-    acceleration); a spread source (even moments only), point target: the quadrupole leaves (r/d)^4; both
-    spread: (r/d)^4 as well (the quadrupole's first-order term is needed for it); without the quadrupole the (r/d)^2 term is back."""
-    for rs, rt, qa, qp in ((1e-9, 1.0, 4, 5), (1.0, 1e-9, 4, 4), (1.0, 1.0, 4, 4)):
+    """Against direct sums, halving |R|/r: a point source, targets spread (radius 1): the acceleration error
+    falls as (r/d)^5 and the potential error as (r/d)^6 (the monopole's acceleration is expanded to fourth
+    order in y); a spread source (even moments only), point target: the source's hexadecapole leaves
+    (r/d)^4; a small source (radius 0.3), spread targets: (r/d)^5 again (the quadrupole's acceleration to
+    second order in y: without that term the (r_s/d)^2 (r_t/d)^2 error gives a ratio 2^4.4); both spread:
+    (r/d)^4; without the quadrupole the (r/d)^2 term is back."""
+    for rs, rt, qa, qp in ((1e-9, 1.0, 5, 6), (1.0, 1e-9, 4, 4), (0.3, 1.0, 5, 5), (1.0, 1.0, 4, 4)):
         e1 = _le_errors(10.0, rs, rt)
         e2 = _le_errors(20.0, rs, rt)
-        assert 2.0 ** (qa - 0.4) < e1[0] / e2[0] < 2.0 ** (qa + 0.6), (rs, rt, e1, e2)
+        lo = 4.75 if (rs, qa) == (0.3, 5) else qa - 0.4
+        assert 2.0 ** lo < e1[0] / e2[0] < 2.0 ** (qa + 0.6), (rs, rt, e1, e2)
         assert 2.0 ** (qp - 0.4) < e1[1] / e2[1] < 2.0 ** (qp + 0.6), (rs, rt, e1, e2)
     ea, ep = _le_errors(10.0, 1.0, 1.0)
-    assert ea < 2e-4 and ep < 1e-5
+    assert ea < 1e-4 and ep < 1e-5
     mono = _le_errors(10.0, 1.0, 1e-9, quad=False)
     e2 = _le_errors(20.0, 1.0, 1e-9, quad=False)
     assert 2.0 ** 1.6 < mono[0] / e2[0] < 2.0 ** 2.6 and mono[0] > 10 * _le_errors(10.0, 1.0, 1e-9)[0]

@@ -15,7 +15,7 @@ from taisph.gravity._common import as_output, check_common, prepare_inputs, reso
 THETA = 0.6          # default opening angle (group walk: error <= pytreegrav's at theta = 0.5)
 GROUP_SIZE = 32      # particles per walk group (bucket)
 LEAF_SIZE = 4        # an opened node with at most this many particles is summed pair by pair
-LOCAL_RATIO = 0.8    # local-expansion opening angle theta_L = LOCAL_RATIO x theta (0: no local expansions)
+LOCAL_RATIO = 0.95   # local-expansion opening angle theta_L = LOCAL_RATIO x theta (0: no local expansions)
 THETA_L_MAX = 0.7    # ... at most this (the expansion converges for theta_L < 1)
 SKIN = 0.5
 # A fresh build at every call by default: a refit keeps the accuracy bound, but the forces then depend on
@@ -32,8 +32,8 @@ LIST_CAP = (512, 1024)         # multipole and particle entries of one chunk's l
 CUDA_LIST_CAP = (64, 128)
 LOCAL_CAP = 256                # local-expansion (far node) entries of one chunk's list (CPU)
 CUDA_LOCAL_CAP = 32
-SUPER_SIZE = 256     # particles per super-bucket (the first walk level; at least group_size)
-PEND_RADIUS = 2.0    # a node the super-bucket cannot expand is left to its buckets once r_node <= this x r_S
+SUPER_SIZE = 512     # particles per super-bucket (the first walk level; at least group_size)
+PEND_RADIUS = 1.0    # a node the super-bucket cannot expand is left to its buckets once r_node <= this x r_S
 PEND_CAP = 1024                # pending ranges of one chunk (CPU); a walk that needs more leaves the rest
 CUDA_PEND_CAP = 64             # of the tree to its buckets
 
@@ -65,7 +65,7 @@ class TreeGravity:
     |com - c| theta_L > r_node + r_group (c the centre of the group's box, r_group its half diagonal,
     r_node the node's radius about its com; theta_L = min(local_ratio x theta, THETA_L_MAX)) and outside the
     softening support of the whole group adds its monopole and quadrupole field, as a Taylor series about c
-    (acceleration to third order in the offset), to one expansion per group, evaluated by each particle in
+    (acceleration to fourth order in the offset), to one expansion per group, evaluated by each particle in
     O(1).  The walk has two levels: a super-bucket (the largest nodes with at most SUPER_SIZE particles)
     collects its far field into its expansion and leaves the rest of the tree, as a list of row ranges, to
     its buckets, which walk only those (see :func:`tree.walk_kernel`).  ``local_ratio = 0`` turns the
@@ -74,7 +74,7 @@ class TreeGravity:
     opens every node (exact direct summation); ``group_size = 1`` is the classical per-particle walk.  Softening as in
     :class:`taisph.gravity.DirectGravity`.  Only the first ``n`` entries of the arrays are used; ``capacity``
     bounds n and sizes the internal arrays.
-    Defaults (theta, group_size, leaf_size, local_ratio) = (0.6, 32, 4, 0.8): RMS force error below
+    Defaults (theta, group_size, leaf_size, local_ratio) = (0.6, 32, 4, 0.95): RMS force error below
     pytreegrav's at theta = 0.5 on the same particles (benchmarks/README.md).
     """
 

@@ -509,58 +509,90 @@ def _perms(t: tuple) -> int:
 SYM2 = ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2))
 SYM3 = tuple(_sorted_tuples(3))
 SYM4 = tuple(_sorted_tuples(4))
+SYM5 = tuple(_sorted_tuples(5))
 _S2 = {t: k for k, t in enumerate(SYM2)}
 _S3 = {t: k for k, t in enumerate(SYM3)}
 _S4 = {t: k for k, t in enumerate(SYM4)}
+_S5 = {t: k for k, t in enumerate(SYM5)}
 # For the rank-(k+1) tensor contracted with k copies of y, per output component i: (slot of the sorted
 # (i, rest), sorted rest, multiplicity of rest).
 _C2 = tuple(tuple((_S2[tuple(sorted((i, j)))], (j,), 1) for j in range(3)) for i in range(3))
 _C3 = tuple(tuple((_S3[tuple(sorted((i,) + t))], t, float(_perms(t))) for t in SYM2) for i in range(3))
 _C4 = tuple(tuple((_S4[tuple(sorted((i,) + t))], t, float(_perms(t))) for t in SYM3) for i in range(3))
+_C5 = tuple(tuple((_S5[tuple(sorted((i,) + t))], t, float(_perms(t))) for t in SYM4) for i in range(3))
 _P2 = tuple(float(_perms(t)) for t in SYM2)
 _P3 = tuple(float(_perms(t)) for t in SYM3)
 _P4 = tuple(float(_perms(t)) for t in SYM4)
+_P5 = tuple(float(_perms(t)) for t in SYM5)
 _E2 = tuple(float(a == b) for a, b in SYM2)
 # Kronecker deltas of the derivative tensors of 1/r (python constants inside the kernels).
 _D3 = tuple((float(b == c), float(a == c), float(a == b)) for a, b, c in SYM3)
 _D4 = tuple((float(c == d), float(b == d), float(b == c), float(a == d), float(a == c), float(a == b))
             for a, b, c, d in SYM4)
 _DD4 = tuple(d[0] * d[5] + d[1] * d[4] + d[2] * d[3] for d in _D4)
-L_COLS = 1 + 3 + 6 + 10 + 15     # a local expansion: P0 | A0 (3) | A1 (6) | A2 (10) | A3 (15)
+
+
+def _d5_terms(t: tuple) -> tuple:
+    """D_abcde of 1/r for the sorted tuple t: the index patterns of its delta R R R (10) and delta delta R
+    (15) terms, as (pairs, singles) of positions, for the ones whose deltas hold."""
+    from itertools import combinations
+    ones = []
+    for p in combinations(range(5), 2):
+        if t[p[0]] == t[p[1]]:
+            ones.append(tuple(t[k] for k in range(5) if k not in p))
+    twos = []
+    for z in range(5):
+        rest = [k for k in range(5) if k != z]
+        a = rest[0]
+        for b in rest[1:]:
+            c, d = [k for k in rest if k not in (a, b)]
+            if t[a] == t[b] and t[c] == t[d]:
+                twos.append(t[z])
+    return tuple(ones), tuple(twos)
+
+
+_D5 = tuple(_d5_terms(t) for t in SYM5)
+_DELTA = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
+_PAIR = tuple(tuple(_S2[tuple(sorted((a, b)))] for b in range(3)) for a in range(3))
+L_COLS = 1 + 3 + 6 + 10 + 15 + 21     # a local expansion: P0 | A0 (3) | A1 (6) | A2 (10) | A3 (15) | A4 (21)
 
 
 @ti.func
 def _m2l(lbase, nl, cx, cy, cz, llist: ti.template(), eps2, quad: ti.template()):
-    """Local expansion about the bucket centre c of the nl nodes (com, mass, I) in llist[:, lbase:lbase+nl].
+    """Local expansion about the group centre c of the nl nodes (com, mass, I) in llist[:, lbase:lbase+nl].
 
     With R = c - com, s^2 = R^2 + eps^2 and D the derivative tensors of g = 1/s (eps = 0 for kernel
-    softening)::
+    softening; for Plummer softening every formula holds with s in place of r), n = 1..5::
 
-        D_i    = -R_i/s^3,    D_ij = 3 R_i R_j/s^5 - delta_ij/s^3,
-        D_ijk  = -15 R_i R_j R_k/s^7 + 3 (R_i delta_jk + R_j delta_ik + R_k delta_ij)/s^5,
-        D_ijkl = 105 R_i R_j R_k R_l/s^9 - 15 (R_i R_j delta_kl + 5 more pairs)/s^7
-                 + 3 (delta_ij delta_kl + delta_ik delta_jl + delta_il delta_jk)/s^5,
+        D_i     = -R_i/s^3,    D_ij = 3 R_i R_j/s^5 - delta_ij/s^3,
+        D_ijk   = -15 R_i R_j R_k/s^7 + 3 (R_i delta_jk + 2 more)/s^5,
+        D_ijkl  = 105 R_i R_j R_k R_l/s^9 - 15 (R_i R_j delta_kl + 5 more)/s^7 + 3 (delta_ij delta_kl + 2 more)/s^5,
+        D_ijklm = -945 R^5/s^11 + 105 (delta R R R, 10 terms)/s^9 - 15 (delta delta R, 15 terms)/s^7
 
-    a node of mass M and second moment I has the potential -(M g + 1/2 I_jk D_jk g) (the quadrupole
-    expansion of :func:`_multipole`), whose Taylor series in the offset y = x - c of a target gives the
-    acceleration a_i(y) = A0_i + A1_ij y_j + 1/2 A2_ijk y_j y_k + 1/6 A3_ijkl y_j y_k y_l with
+    (the n-th derivative of 1/r: sum over k of (-1)^(n-k) (2n-2k-1)!! / r^(2n-2k+1) times the symmetrised
+    products of k deltas and n - 2k components of R).  A node of mass M and second moment I has the
+    potential -(M g + 1/2 I_jk D_jk g) (the quadrupole expansion of :func:`_multipole`), whose Taylor series
+    in the offset y = x - c of a target gives the acceleration
 
-        A0_i   = M D_i + 1/2 I_jk D_ijk        A1_il = M D_il + 1/2 I_jk D_ijkl
-        A2_ijk = M D_ijk                        A3_ijkl = M D_ijkl
-        P0     = -M/s + 1/2 (tr I/s^3 - 3 R.I.R/s^5)
+        a_i(y) = A0_i + A1_ij y_j + 1/2 A2_ijk y_j y_k + 1/6 A3_ijkl y_j y_k y_l + 1/24 A4_ijklm y_j y_k y_l y_m
+        A0_i = M D_i + 1/2 I_jk D_ijk,   A1_il = M D_il + 1/2 I_jk D_ijkl,   A2_ilm = M D_ilm + 1/2 I_jk D_jkilm,
+        A3 = M D^(4),   A4 = M D^(5),   P0 = -M/s + 1/2 (tr I/s^3 - 3 R.I.R/s^5)
 
-    and the potential phi(y) = P0 - A0.y - 1/2 y.A1.y - 1/6 A2.yyy - 1/24 A3.yyyy: the acceleration of the
-    monopole to third and of the quadrupole to first order in y, so that both truncation errors are of
-    fourth order in (r_node + r_bucket)/|R| relative to M/R^2, as is the source's hexadecapole (the octupole
-    left out of the node's expansion is third order, as in the per-particle multipoles).  The contraction,
-    written out::
+    and the potential phi(y) = P0 - A0.y - 1/2 A1.yy - 1/6 A2.yyy - 1/24 A3.yyyy - 1/120 A4.yyyyy: the
+    acceleration of the monopole to fourth and of the quadrupole to second order in y, both truncation
+    errors of fifth order in (r_node + r_group)/|R| relative to M/R^2; the octupole left out of the node's
+    expansion is third order, as in the per-particle multipoles (odd moments of a node are often small).
+    The quadrupole contractions, written out (I R the vector I_jk R_k, R.I.R = R_j I_jk R_k)::
 
         1/2 I_jk D_ijkl = 52.5 (R.I.R) R_i R_l/s^9 + 1.5 (2 I_il + tr I delta_il)/s^5
                           - 7.5 [2 R_i (I R)_l + 2 R_l (I R)_i + tr I R_i R_l + (R.I.R) delta_il]/s^7
+        1/2 I_jk D_jkilm = -472.5 (R.I.R) R_i R_l R_m/s^11
+                           + 52.5 [tr I R_i R_l R_m + 2 ((I R)_i R_l R_m + 2 more) + (R.I.R)(delta_il R_m + 2 more)]/s^9
+                           - 7.5 [2 ((I R)_i delta_lm + 2 more) + ((tr I delta_lm + 2 I_lm) R_i + 2 more)]/s^7
 
     (Cartesian multipole-to-local translation as in the fast multipole method of Greengard & Rokhlin 1987
     and falcON: Dehnen 2000, ApJ 536, L39; Dehnen 2002, J. Comput. Phys. 179, 27, sec. 2.)  Returns the
-    L_COLS coefficients as one vector, summed over the list in its order.
+    L_COLS coefficients (P0 | A0 | A1 | A2 | A3 | A4 by sorted index tuples) summed over the list in order.
     """
     loc = ti.Vector([0.0 for _ in ti.static(range(L_COLS))])
     for e in range(lbase, lbase + nl):
@@ -595,6 +627,15 @@ def _m2l(lbase, nl, cx, cy, cz, llist: ti.template(), eps2, quad: ti.template())
                                        + _D4[k][5] * r[SYM4[k][2]] * r[SYM4[k][3]])
                         + 3.0 * m5 * _DD4[k]
                         for k in ti.static(range(15))])
+        m11 = m9 * inv2
+        a4 = ti.Vector([0.0 for _ in ti.static(range(21))])
+        for k in ti.static(range(21)):
+            v = -945.0 * m11 * r[SYM5[k][0]] * r[SYM5[k][1]] * r[SYM5[k][2]] * r[SYM5[k][3]] * r[SYM5[k][4]]
+            for tp in ti.static(_D5[k][0]):
+                v += 105.0 * m9 * r[tp[0]] * r[tp[1]] * r[tp[2]]
+            for z in ti.static(_D5[k][1]):
+                v -= 15.0 * m7 * r[z]
+            a4[k] = v
         if ti.static(quad):
             mom = ti.Vector([llist[4 + q, e] for q in ti.static(range(6))])
             ir = ti.Vector([mom[0] * rx + mom[3] * ry + mom[4] * rz, mom[3] * rx + mom[1] * ry + mom[5] * rz,
@@ -608,16 +649,31 @@ def _m2l(lbase, nl, cx, cy, cz, llist: ti.template(), eps2, quad: ti.template())
                                            + tr * r[SYM2[k][0]] * r[SYM2[k][1]] + _E2[k] * rir)
                              + 1.5 * j5 * (2.0 * mom[k] + _E2[k] * tr)
                              for k in ti.static(range(6))])
+            j11 = j9 * inv2
+            for k in ti.static(range(10)):
+                # 1/2 I_jk D_jkilm for (i, l, m) = SYM3[k], per unit of the moments (see the docstring)
+                i, l, mm = ti.static(SYM3[k][0], SYM3[k][1], SYM3[k][2])
+                t0 = -472.5 * j11 * rir * r[i] * r[l] * r[mm]
+                t1 = 52.5 * j9 * (tr * r[i] * r[l] * r[mm]
+                                  + 2.0 * (ir[i] * r[l] * r[mm] + ir[l] * r[i] * r[mm] + ir[mm] * r[i] * r[l])
+                                  + rir * (_DELTA[i][l] * r[mm] + _DELTA[i][mm] * r[l] + _DELTA[l][mm] * r[i]))
+                t2 = -7.5 * j7 * (2.0 * (ir[i] * _DELTA[l][mm] + ir[l] * _DELTA[i][mm] + ir[mm] * _DELTA[i][l])
+                                  + (tr * _DELTA[l][mm] + 2.0 * mom[_PAIR[l][mm]]) * r[i]
+                                  + (tr * _DELTA[i][mm] + 2.0 * mom[_PAIR[i][mm]]) * r[l]
+                                  + (tr * _DELTA[i][l] + 2.0 * mom[_PAIR[i][l]]) * r[mm])
+                a2[k] += t0 + t1 + t2
         loc += ti.Vector([p0] + [a0[d] for d in ti.static(range(3))] + [a1[q] for q in ti.static(range(6))]
-                         + [a2[q] for q in ti.static(range(10))] + [a3[q] for q in ti.static(range(15))])
+                         + [a2[q] for q in ti.static(range(10))] + [a3[q] for q in ti.static(range(15))]
+                         + [a4[q] for q in ti.static(range(21))])
     return loc
 
 
 @ti.func
 def _l2p(loc, lo, hi, cx, cy, cz, xs: ti.template(), asort: ti.template()):
-    """Add the local expansion ``loc`` (see :func:`_m2l`) about c, evaluated at each bucket particle, to its
-    row of ``asort``: a_i = A0_i + A1_ij y_j + 1/2 A2_ijk y_j y_k + 1/6 A3_ijkl y_j y_k y_l and
-    phi = P0 - A0.y - 1/2 y.A1.y - 1/6 A2.yyy - 1/24 A3.yyyy, y = x - c."""
+    """Add the local expansion ``loc`` (see :func:`_m2l`) about c, evaluated at each particle lo..hi-1, to its
+    row of ``asort``: a_i = A0_i + A1_ij y_j + 1/2 A2_ijk y_j y_k + 1/6 A3_ijkl y_j y_k y_l
+    + 1/24 A4_ijklm y_j y_k y_l y_m and phi = P0 - A0.y - 1/2 A1.yy - 1/6 A2.yyy - 1/24 A3.yyyy
+    - 1/120 A4.yyyyy, y = x - c (full symmetric sums as sums over sorted index tuples times multiplicity)."""
     for i in range(lo, hi):
         y = ti.Vector([xs[i, 0] - cx, xs[i, 1] - cy, xs[i, 2] - cz])
         y2 = ti.Vector([y[SYM2[k][0]] * y[SYM2[k][1]] for k in ti.static(range(6))])
@@ -634,7 +690,10 @@ def _l2p(loc, lo, hi, cx, cy, cz, xs: ti.template(), asort: ti.template()):
             s3 = 0.0
             for u in ti.static(range(10)):
                 s3 += _C4[d][u][2] * loc[20 + _C4[d][u][0]] * y3[u]
-            a[d] = loc[1 + d] + s1 + 0.5 * s2 + s3 / 6.0
+            s4 = 0.0
+            for u in ti.static(range(15)):
+                s4 += _C5[d][u][2] * loc[35 + _C5[d][u][0]] * y4[u]
+            a[d] = loc[1 + d] + s1 + 0.5 * s2 + s3 / 6.0 + s4 / 24.0
         q1 = 0.0
         for d in ti.static(range(3)):
             q1 += loc[1 + d] * y[d]
@@ -647,10 +706,13 @@ def _l2p(loc, lo, hi, cx, cy, cz, xs: ti.template(), asort: ti.template()):
         q4 = 0.0
         for k in ti.static(range(15)):
             q4 += _P4[k] * loc[20 + k] * y4[k]
+        q5 = 0.0
+        for k in ti.static(range(21)):
+            q5 += _P5[k] * loc[35 + k] * y4[_S4[SYM5[k][:4]]] * y[SYM5[k][4]]
         asort[i, 0] = asort[i, 0] + a[0]
         asort[i, 1] = asort[i, 1] + a[1]
         asort[i, 2] = asort[i, 2] + a[2]
-        asort[i, 3] = asort[i, 3] + loc[0] - q1 - 0.5 * q2 - q3 / 6.0 - q4 / 24.0
+        asort[i, 3] = asort[i, 3] + loc[0] - q1 - 0.5 * q2 - q3 / 6.0 - q4 / 24.0 - q5 / 120.0
 
 
 # Iterations per chunk of the walk's outer loop on the CPU (see walk_kernel): Taichi's CPU range-for makes
