@@ -1,0 +1,70 @@
+"""A/B timing of TreeGravity configurations in one process on the same particles (walks alternated).
+
+    PYTHONPATH=. python benchmarks/gravity_ab.py N ICS CFG [CFG ...]
+
+CFG = theta,local_ratio,super_size,pend_radius[,group,leaf] (super_size and pend_radius set
+barnes_hut.SUPER_SIZE and PEND_RADIUS for that solver).  ICS plummer or uniform; particles, softening and
+error targets as in gravity_tune.py (the exact sums cached in /tmp).  Environment: REP (walks per config,
+3; the first is dropped as a warm-up when REP > 1), THREADS (1).  One JSON line per config: minimum and
+median process CPU time of a walk, RMS relative force error, interactions per particle, local terms per
+bucket, number of super-buckets.  Alternating the configs makes their ratio robust on a loaded machine.
+"""
+
+import contextlib
+import json
+import math
+import os
+import sys
+import time
+
+import numpy as np
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+with contextlib.redirect_stdout(sys.stderr):
+    import taisph.runtime as runtime
+
+    runtime.init("cpu", "f64", threads=int(os.environ.get("THREADS", "1")))
+    import bench_gravity as bg
+
+    from taisph.gravity import TreeGravity, barnes_hut
+
+
+def main() -> None:
+    n, ics, cfgs = int(float(sys.argv[1])), sys.argv[2], sys.argv[3:]
+    rng = np.random.default_rng(1)
+    xn = bg.plummer_sphere(n, rng) if ics == "plummer" else bg.uniform_sphere(n, rng)
+    m = np.full(n, 1.0 / n)
+    h = np.full(n, 1.2 * (4.0 * math.pi / 3.0 / n) ** (1.0 / 3.0))
+    idx = np.sort(rng.choice(n, size=min(500, n), replace=False)).astype(np.int32)
+    cache = f"/tmp/gravity_tune_ref_{ics}_{n}.npy"
+    if os.path.exists(cache):
+        a_ref = np.load(cache)
+    else:
+        a_ref, p_ref = np.zeros((len(idx), 3)), np.zeros(len(idx))
+        bg._direct_targets(xn, m, h, n, idx, a_ref, p_ref)
+        np.save(cache, a_ref)
+    runs = []
+    for c in cfgs:
+        v = [float(t) for t in c.split(",")]
+        gs, ls = (int(v[4]) if len(v) > 4 else 32), (int(v[5]) if len(v) > 5 else 4)
+        barnes_hut.SUPER_SIZE = int(v[2])
+        tg = TreeGravity(n, theta=v[0], G=1.0, local_ratio=v[1], group_size=gs, leaf_size=ls)
+        tg.build(xn, m, h)
+        runs.append((c, tg, v[3], [], np.zeros((n, 3)), np.zeros(n)))
+    for _ in range(int(os.environ.get("REP", "3"))):
+        for _c, tg, pend, times, acc, pot in runs:
+            barnes_hut.PEND_RADIUS = pend
+            c0 = time.process_time()
+            tg.walk(acc, pot)
+            times.append(time.process_time() - c0)
+    for c, tg, _pend, times, acc, _pot in runs:
+        cpu = sorted(times[1:] or times)
+        print(json.dumps({"cfg": c, "N": n, "ics": ics, "cpu_min": round(cpu[0], 3),
+                          "cpu_med": round(cpu[len(cpu) // 2], 3), "err": float(f"{bg._rms_rel(acc[idx], a_ref):.3g}"),
+                          "int_per_p": [round(k / n) for k in tg.interactions()],
+                          "local_per_bucket": round(tg.local_interactions() / max(tg._nb, 1)), "nsb": tg._nsb}),
+              flush=True)
+
+
+if __name__ == "__main__":
+    main()
