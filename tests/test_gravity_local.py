@@ -147,3 +147,15 @@ def test_local_expansions_with_both_softenings(rng, softening):
     a, p = _solve(tg, x, m, h)
     ea, ep = _rel_errors(a, a_ref, p, p_ref)
     assert tg.local_interactions() > 0 and ea < 2e-3 and ep < 3e-4
+
+
+def test_bad_local_ratio_and_the_theta_l_cap():
+    from taisph.errors import ConfigError
+    from taisph.gravity.barnes_hut import THETA_L_MAX
+
+    for bad in (-0.1, float("nan"), float("inf")):
+        with pytest.raises(ConfigError):
+            TreeGravity(10, local_ratio=bad)
+    assert TreeGravity(10, theta=0.5, local_ratio=0.9).theta_local == pytest.approx(0.45)
+    assert TreeGravity(10, theta=1.5).theta_local == THETA_L_MAX
+    assert TreeGravity(10, theta=0.0).theta_local == 0.0
