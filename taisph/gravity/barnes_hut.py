@@ -15,6 +15,8 @@ from taisph.gravity._common import as_output, check_common, prepare_inputs, reso
 THETA = 0.6          # default opening angle (group walk: error <= pytreegrav's at theta = 0.5)
 GROUP_SIZE = 32      # particles per walk group (bucket)
 LEAF_SIZE = 4        # an opened node with at most this many particles is summed pair by pair
+LOCAL_RATIO = 0.95   # local-expansion opening angle theta_L = LOCAL_RATIO x theta (0: no local expansions)
+THETA_L_MAX = 0.7    # ... at most this (the expansion converges for theta_L < 1)
 SKIN = 0.5
 # A fresh build at every call by default: a refit keeps the accuracy bound, but the forces then depend on
 # when the tree was last built, which a run resumed from its checkpoint does not reproduce (a resumed
@@ -28,6 +30,12 @@ REBUILD_INTERVAL = 1
 CPU_CHUNKS = 128
 LIST_CAP = (512, 1024)         # multipole and particle entries of one chunk's list (CPU)
 CUDA_LIST_CAP = (64, 128)
+LOCAL_CAP = 256                # local-expansion (far node) entries of one chunk's list (CPU)
+CUDA_LOCAL_CAP = 32
+SUPER_SIZE = 512     # particles per super-bucket (the first walk level; at least group_size)
+PEND_RADIUS = 1.0    # a node the super-bucket cannot expand is left to its buckets once r_node <= this x r_S
+PEND_CAP = 1024                # pending ranges of one chunk (CPU); a walk that needs more leaves the rest
+CUDA_PEND_CAP = 64             # of the tree to its buckets
 
 
 class TreeGravity:
@@ -50,18 +58,30 @@ class TreeGravity:
     Portegies Zwart 2012, J. Comput. Phys.): the walk of a bucket only writes an interaction list (accepted
     nodes' com, mass and second moment; the particles of opened leaves), by columns into per-chunk
     scratch; then every particle of the bucket sums that list in registers, in branch-free loops the
-    compiler vectorises (SIMD).  :meth:`interactions`
-    counts the multipole and pair interactions of the last walk.  ``theta = 0`` opens every node (exact
-    direct summation); ``group_size = 1`` is the classical per-particle walk.  Softening as in
+    compiler vectorises (SIMD).
+
+    Far nodes do not go into the lists but into *local expansions* (the cell-cell part of a dual-tree walk /
+    fast multipole method: Dehnen 2000, ApJ 536, L39; Dehnen 2002, J. Comput. Phys. 179, 27): a node with
+    |com - c| theta_L > r_node + r_group (c the centre of the group's box, r_group its half diagonal,
+    r_node the node's radius about its com; theta_L = min(local_ratio x theta, THETA_L_MAX)) and outside the
+    softening support of the whole group adds its monopole and quadrupole field, as a Taylor series about c
+    (acceleration to fourth order in the offset), to one expansion per group, evaluated by each particle in
+    O(1).  The walk has two levels: a super-bucket (the largest nodes with at most SUPER_SIZE particles)
+    collects its far field into its expansion and leaves the rest of the tree, as a list of row ranges, to
+    its buckets, which walk only those (see :func:`tree.walk_kernel`).  ``local_ratio = 0`` turns the
+    expansions off (the single-level group walk).  :meth:`interactions` counts the multipole and pair
+    interactions of the last walk, :meth:`local_interactions` the node-to-expansion terms.  ``theta = 0``
+    opens every node (exact direct summation); ``group_size = 1`` is the classical per-particle walk.  Softening as in
     :class:`taisph.gravity.DirectGravity`.  Only the first ``n`` entries of the arrays are used; ``capacity``
     bounds n and sizes the internal arrays.
-    Defaults (theta, group_size, leaf_size) = (0.6, 32, 4): RMS force error below pytreegrav's at
-    theta = 0.5 on the same particles (benchmarks/README.md).
+    Defaults (theta, group_size, leaf_size, local_ratio) = (0.6, 32, 4, 0.95): RMS force error below
+    pytreegrav's at theta = 0.5 on the same particles (benchmarks/README.md).
     """
 
     def __init__(self, capacity: int, theta: float = THETA, G: float = 6.674e-11, quadrupole: bool = True,
                  softening: str = "kernel", eps: float = 0.0, leaf_size: int = LEAF_SIZE,
-                 group_size: int = GROUP_SIZE, skin: float = SKIN, rebuild_interval: int = REBUILD_INTERVAL) -> None:
+                 group_size: int = GROUP_SIZE, skin: float = SKIN, rebuild_interval: int = REBUILD_INTERVAL,
+                 local_ratio: float = LOCAL_RATIO) -> None:
         self.mode = check_common(capacity, G, softening, eps)
         if not (math.isfinite(theta) and theta >= 0.0):
             raise ConfigError(None, "gravity.theta", theta, "opening angle must be finite and >= 0")
@@ -73,6 +93,9 @@ class TreeGravity:
             raise ConfigError(None, "gravity.rebuild_interval", rebuild_interval, "must be an integer >= 1")
         if not isinstance(group_size, (int, np.integer)) or group_size < 1:
             raise ConfigError(None, "gravity.group_size", group_size, "must be an integer >= 1")
+        if not (math.isfinite(local_ratio) and local_ratio >= 0.0):
+            raise ConfigError(None, "gravity.local_ratio", local_ratio, "must be a finite number >= 0")
+        self.local_ratio = float(local_ratio)
         self.group_size = int(group_size)
         self.skin = float(skin)
         self.rebuild_interval = int(rebuild_interval)
@@ -105,12 +128,18 @@ class TreeGravity:
         self._bstart = ti.ndarray(ti.i32, shape=(cap,))
         self._brow = ti.ndarray(ti.i32, shape=(cap,))
         self._bfirst = ti.ndarray(ti.i32, shape=(cap,))
+        self._sbrow = ti.ndarray(ti.i32, shape=(cap,))
+        self._sbfirst = ti.ndarray(ti.i32, shape=(cap,))
+        self._sbb = ti.ndarray(ti.i32, shape=(cap + 1,))
+        self._nsb = 0
+        self._pend = None
         self._nbuf = ti.ndarray(ti.i32, shape=(1,))
         self._nb = 0
         self._nchunk = 0
         self._mlist = None
         self._plist = None
         self._stats = None
+        self._llist = None
         self._eblock = ti.ndarray(real, shape=((cap + tree.ENERGY_BLOCK - 1) // tree.ENERGY_BLOCK,))
         self._asort = ti.ndarray(real, shape=(cap, 4))
         self._energy = ti.ndarray(real, shape=(1,))
@@ -122,6 +151,11 @@ class TreeGravity:
         self.builds = 0                    # counters of full builds and refits (diagnostics, benchmarks)
         self.refits = 0
         self._last_energy: float | None = 0.0
+
+    @property
+    def theta_local(self) -> float:
+        """Opening angle of the local expansions: min(local_ratio x theta, THETA_L_MAX)."""
+        return min(self.local_ratio * self.theta, THETA_L_MAX)
 
     # -- public ---------------------------------------------------------------------------------------
 
@@ -195,7 +229,18 @@ class TreeGravity:
         self._nbuf.fill(0)
         tree.compact_buckets_kernel(n, self._bstart, self._brow, self._bfirst, self._nbuf)
         self._nb = int(self._nbuf.to_numpy()[0])
-        self._ensure_scratch(self._nb)
+        ssize = max(SUPER_SIZE, self.group_size)
+        tree.bucket_kernel(n, ssize, self._rng, self._parent, self._pre, self._bstart)
+        self._nbuf.fill(0)
+        tree.compact_buckets_kernel(n, self._bstart, self._sbrow, self._sbfirst, self._nbuf)
+        self._nsb = int(self._nbuf.to_numpy()[0])
+        # buckets nest in super-buckets (both are nodes, count(bucket) <= count(super-bucket)): the buckets
+        # of super-bucket s are sbb[s] .. sbb[s+1]-1
+        bfirst = self._bfirst.to_numpy()[:self._nb]
+        sbfirst = self._sbfirst.to_numpy()[:self._nsb]
+        sbb = np.append(np.searchsorted(bfirst, sbfirst), self._nb).astype(np.int32)
+        self._sbb.from_numpy(np.concatenate((sbb, np.zeros(self.capacity + 1 - len(sbb), np.int32))))
+        self._ensure_scratch(self._nsb)
         if self.rebuild_interval > 1 and n > 1:
             tree.copy_positions_kernel(n, self._xs, self._xref)
             bb = self._bb.to_numpy()
@@ -206,9 +251,10 @@ class TreeGravity:
     def _ensure_scratch(self, nb: int) -> None:
         """Interaction-list scratch for the walk: nchunk chunks of (mcap, pcap) entries (grown, never shrunk)."""
         if tree._is_cuda():
-            nchunk, (mcap, pcap) = nb, CUDA_LIST_CAP
+            nchunk, (mcap, pcap), lcap, qcap = nb, CUDA_LIST_CAP, CUDA_LOCAL_CAP, CUDA_PEND_CAP
         else:
-            nchunk, (mcap, pcap) = min(nb, CPU_CHUNKS), LIST_CAP
+            nchunk, (mcap, pcap), lcap, qcap = min(nb, CPU_CHUNKS), LIST_CAP, LOCAL_CAP, PEND_CAP
+        self._lcap, self._qcap = lcap, max(qcap, 2)
         self._nchunk = max(nchunk, 1)
         self._mcap, self._pcap = mcap, max(pcap, self.leaf_size)     # a whole leaf fits the particle list
         real = runtime.current().real
@@ -217,8 +263,12 @@ class TreeGravity:
         if self._plist is None or self._plist.shape[1] < self._nchunk * self._pcap:
             self._plist = ti.ndarray(real, shape=(tree.P_COLS, self._nchunk * self._pcap))
             self._pidx = ti.ndarray(ti.i32, shape=(self._nchunk * self._pcap,))
+        if self._pend is None or self._pend.shape[0] < self._nchunk * self._qcap:
+            self._pend = ti.ndarray(ti.i32, shape=(self._nchunk * self._qcap, 2))
+        if self._llist is None or self._llist.shape[1] < self._nchunk * self._lcap:
+            self._llist = ti.ndarray(real, shape=(tree.M_COLS, self._nchunk * self._lcap))
         if self._stats is None or self._stats.shape[0] < self._nchunk:
-            self._stats = ti.ndarray(ti.i64, shape=(self._nchunk, 2))
+            self._stats = ti.ndarray(ti.i64, shape=(self._nchunk, 3))
 
     def walk(self, acc, pot) -> None:
         """Evaluate acceleration and potential of every particle on the tree of the last :meth:`build`."""
@@ -231,9 +281,11 @@ class TreeGravity:
         self._last_energy = None
         if n == 0:
             return
-        tree.walk_kernel(n, self._nb, self._nchunk, self._mcap, self._pcap, self._xs, self._ms, self._hs,
-                         self._brow, self._bfirst, self._skip, self._lo_row, self._wnode, self._wmom, self._mlist,
-                         self._plist, self._pidx, self.leaf_size, self.eps ** 2, self.mode, self.quadrupole,
+        tree.walk_kernel(n, self._nsb, self._nchunk, self._mcap, self._pcap, self._xs, self._ms, self._hs,
+                         self._brow, self._bfirst, self._sbrow, self._sbb, self._pend, self._qcap, self.group_size,
+                         PEND_RADIUS, self._skip, self._lo_row, self._wnode, self._wmom, self._mlist,
+                         self._plist, self._pidx, self._llist, self._lcap, self.theta_local,
+                         self.leaf_size, self.eps ** 2, self.mode, self.quadrupole,
                          self._asort, self._stats, 1 if tree._is_cuda() else tree.CPU_GRAIN)
         tree.scatter_kernel(n, self._ms, self._perm, self.G, self._asort, acc, pot, self._eblock, self._energy)
 
@@ -244,6 +296,12 @@ class TreeGravity:
             return 0, 0
         st = self._stats.to_numpy()[:self._nchunk]
         return int(st[:, 0].sum()), int(st[:, 1].sum())
+
+    def local_interactions(self) -> int:
+        """Node-to-bucket local-expansion contributions (multipole-to-local translations) of the last walk."""
+        if self._stats is None:
+            return 0
+        return int(self._stats.to_numpy()[:self._nchunk, 2].sum())
 
     # -- inspection ------------------------------------------------------------------------------------
 

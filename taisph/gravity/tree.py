@@ -10,7 +10,8 @@ p .. p + 2 count - 2, so ``skip[p] = p + 2 count - 1`` is the row a walk goes to
 node (2n - 1: the end), and a row is a leaf iff skip[p] = p + 1.  A walk thus reads the tables forwards
 only.  Tables (rows of reals, row-major):
 
-    wnode: com (3) | r_open^2 | mass | h_max | bbox min (3) | bbox max (3)    (leaves: x, 0, m, h, x, x)
+    wnode: com (3) | r_open^2 | mass | h_max | bbox min (3) | bbox max (3) | radius
+           (leaves: x, 0, m, h, x, x, 0; radius = |com - farthest bbox corner|, a bound on |x_j - com|)
     wmom:  second moment I = sum_j m_j (x_j - com)(x_j - com)^T  (xx yy zz xy xz yz)
 
 the traceless quadrupole is Q = 3 I - tr(I) 1.
@@ -26,7 +27,8 @@ W_ROPEN2 = 3
 W_MASS = 4
 W_HMAX = 5
 W_BOX = 6     # bbox min (3) | bbox max (3)
-W_COLS = 12
+W_RAD = 12    # radius about the com: distance to the farthest corner of the bbox
+W_COLS = 13
 MOM_INDEX = ((0, 3, 4), (3, 1, 5), (4, 5, 2))   # (a, b) -> column of I_ab in wmom
 
 
@@ -168,6 +170,7 @@ def order_kernel(n: ti.i32, child: ti.types.ndarray(), rng: ti.types.ndarray(), 
                 wnode[row, W_BOX + d] = xs[lo, d]
                 wnode[row, W_BOX + 3 + d] = xs[lo, d]
             wnode[row, W_ROPEN2] = 0.0
+            wnode[row, W_RAD] = 0.0
             wnode[row, W_MASS] = ms[lo]
             wnode[row, W_HMAX] = hs[lo]
             for q in ti.static(range(6)):
@@ -231,7 +234,7 @@ def refit_kernel(n: ti.i32, child: ti.types.ndarray(), parent: ti.types.ndarray(
             size = ti.max(ext[0], ext[1], ext[2])
             if plen[p] <= 63:  # distinct keys (equal keys: plen >= 64, cell of one quantum)
                 size = ti.max(size, cube / ti.pow(2.0, (plen[p] - 1) // 3))
-            offset = (com - 0.5 * (bmin + bmax)).norm()
+            offset = (com - 0.5 * (bmin + bmax)).norm()    # radius (W_RAD): |com - farthest bbox corner|
             r_open = size * inv_theta + offset
             row = pre[p]
             for d in ti.static(range(3)):
@@ -241,6 +244,8 @@ def refit_kernel(n: ti.i32, child: ti.types.ndarray(), parent: ti.types.ndarray(
             for q in ti.static(range(6)):
                 wmom[row, q] = mom[q]
             wnode[row, W_ROPEN2] = r_open * r_open
+            far = ti.max(com - bmin, bmax - com)
+            wnode[row, W_RAD] = far.norm()
             wnode[row, W_MASS] = mass
             wnode[row, W_HMAX] = ti.max(ha, hb)
             p = parent[p]
@@ -450,7 +455,8 @@ def _flush(mbase, pbase, nm, npr, lo, hi, xs: ti.template(), hs: ti.template(), 
 def _pair_kernel_branchless(r2, h):
     """:func:`taisph.gravity.softening.cubic_spline_softening` written with selects instead of branches
     (the same pieces; every piece is evaluated, safe arguments where it is not the one selected), so that a
-    loop over pairs vectorises.  Returns (phi'(r)/r, phi(r)); (0, 0) for r = 0 outside the support (h = 0).
+    loop over pairs vectorises; 1/q is h/r (one square root and two divisions per pair).
+    Returns (phi'(r)/r, phi(r)); (0, 0) for r = 0 outside the support (h = 0).
     """
     far = r2 >= 4.0 * h * h
     pos = r2 > 0.0
@@ -461,16 +467,252 @@ def _pair_kernel_branchless(r2, h):
     q2 = q * q
     q3 = q2 * q
     inv_h3 = inv_h * inv_h * inv_h
-    qo = ti.max(q, 0.5)                          # the outer piece is used only for q >= 1
+    inv_q = ti.min(hs * inv_r, 2.0)              # 1/q = h/r, used by the outer piece only (q >= 1)
     f_in = (4.0 / 3.0 - 1.2 * q2 + 0.5 * q3) * inv_h3
     p_in = (2.0 / 3.0 * q2 - 0.3 * q2 * q2 + 0.1 * q2 * q3 - 1.4) * inv_h
-    f_out = (8.0 / 3.0 - 3.0 * q + 1.2 * q2 - q3 / 6.0 - 1.0 / (15.0 * qo * qo * qo)) * inv_h3
-    p_out = (4.0 / 3.0 * q2 - q3 + 0.3 * q2 * q2 - q2 * q3 / 30.0 - 1.6 + 1.0 / (15.0 * qo)) * inv_h
+    f_out = (8.0 / 3.0 - 3.0 * q + 1.2 * q2 - q3 / 6.0 - inv_q * inv_q * inv_q / 15.0) * inv_h3
+    p_out = (4.0 / 3.0 * q2 - q3 + 0.3 * q2 * q2 - q2 * q3 / 30.0 - 1.6 + inv_q / 15.0) * inv_h
     f_k = ti.select(q < 1.0, f_in, f_out)
     p_k = ti.select(q < 1.0, p_in, p_out)
     f_n = ti.select(pos, inv_r * inv_r * inv_r, 0.0)
     p_n = ti.select(pos, -inv_r, 0.0)
     return ti.select(far, f_n, f_k), ti.select(far, p_n, p_k)
+
+
+# -- local (Taylor) expansions about a bucket centre ------------------------------------------------------
+#
+# Symmetric tensors are stored by their sorted index tuples: rank 2 (xx yy zz xy xz yz, as wmom), rank 3
+# (10 components) and rank 4 (15).  The tables below, made once in Python, drive ti.static loops.
+
+def _sorted_tuples(rank: int) -> list:
+    out = []
+
+    def rec(prefix, start):
+        if len(prefix) == rank:
+            out.append(tuple(prefix))
+            return
+        for a in range(start, 3):
+            rec(prefix + [a], a)
+    rec([], 0)
+    return out
+
+
+def _perms(t: tuple) -> int:
+    """Number of distinct orderings of the index tuple t (its multiplicity in a full symmetric sum)."""
+    from math import factorial
+    r = factorial(len(t))
+    for a in range(3):
+        r //= factorial(t.count(a))
+    return r
+
+
+SYM2 = ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2))
+SYM3 = tuple(_sorted_tuples(3))
+SYM4 = tuple(_sorted_tuples(4))
+SYM5 = tuple(_sorted_tuples(5))
+_S2 = {t: k for k, t in enumerate(SYM2)}
+_S3 = {t: k for k, t in enumerate(SYM3)}
+_S4 = {t: k for k, t in enumerate(SYM4)}
+_S5 = {t: k for k, t in enumerate(SYM5)}
+# For the rank-(k+1) tensor contracted with k copies of y, per output component i: (slot of the sorted
+# (i, rest), sorted rest, multiplicity of rest).
+_C2 = tuple(tuple((_S2[tuple(sorted((i, j)))], (j,), 1) for j in range(3)) for i in range(3))
+_C3 = tuple(tuple((_S3[tuple(sorted((i,) + t))], t, float(_perms(t))) for t in SYM2) for i in range(3))
+_C4 = tuple(tuple((_S4[tuple(sorted((i,) + t))], t, float(_perms(t))) for t in SYM3) for i in range(3))
+_C5 = tuple(tuple((_S5[tuple(sorted((i,) + t))], t, float(_perms(t))) for t in SYM4) for i in range(3))
+_P2 = tuple(float(_perms(t)) for t in SYM2)
+_P3 = tuple(float(_perms(t)) for t in SYM3)
+_P4 = tuple(float(_perms(t)) for t in SYM4)
+_P5 = tuple(float(_perms(t)) for t in SYM5)
+_E2 = tuple(float(a == b) for a, b in SYM2)
+# Kronecker deltas of the derivative tensors of 1/r (python constants inside the kernels).
+_D3 = tuple((float(b == c), float(a == c), float(a == b)) for a, b, c in SYM3)
+_D4 = tuple((float(c == d), float(b == d), float(b == c), float(a == d), float(a == c), float(a == b))
+            for a, b, c, d in SYM4)
+_DD4 = tuple(d[0] * d[5] + d[1] * d[4] + d[2] * d[3] for d in _D4)
+
+
+def _d5_terms(t: tuple) -> tuple:
+    """D_abcde of 1/r for the sorted tuple t: the index patterns of its delta R R R (10) and delta delta R
+    (15) terms, as (pairs, singles) of positions, for the ones whose deltas hold."""
+    from itertools import combinations
+    ones = []
+    for p in combinations(range(5), 2):
+        if t[p[0]] == t[p[1]]:
+            ones.append(tuple(t[k] for k in range(5) if k not in p))
+    twos = []
+    for z in range(5):
+        rest = [k for k in range(5) if k != z]
+        a = rest[0]
+        for b in rest[1:]:
+            c, d = [k for k in rest if k not in (a, b)]
+            if t[a] == t[b] and t[c] == t[d]:
+                twos.append(t[z])
+    return tuple(ones), tuple(twos)
+
+
+_D5 = tuple(_d5_terms(t) for t in SYM5)
+_DELTA = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
+_PAIR = tuple(tuple(_S2[tuple(sorted((a, b)))] for b in range(3)) for a in range(3))
+L_COLS = 1 + 3 + 6 + 10 + 15 + 21     # a local expansion: P0 | A0 (3) | A1 (6) | A2 (10) | A3 (15) | A4 (21)
+
+
+@ti.func
+def _m2l(lbase, nl, cx, cy, cz, llist: ti.template(), eps2, quad: ti.template()):
+    """Local expansion about the group centre c of the nl nodes (com, mass, I) in llist[:, lbase:lbase+nl].
+
+    With R = c - com, s^2 = R^2 + eps^2 and D the derivative tensors of g = 1/s (eps = 0 for kernel
+    softening; for Plummer softening every formula holds with s in place of r), n = 1..5::
+
+        D_i     = -R_i/s^3,    D_ij = 3 R_i R_j/s^5 - delta_ij/s^3,
+        D_ijk   = -15 R_i R_j R_k/s^7 + 3 (R_i delta_jk + 2 more)/s^5,
+        D_ijkl  = 105 R_i R_j R_k R_l/s^9 - 15 (R_i R_j delta_kl + 5 more)/s^7 + 3 (delta_ij delta_kl + 2 more)/s^5,
+        D_ijklm = -945 R^5/s^11 + 105 (delta R R R, 10 terms)/s^9 - 15 (delta delta R, 15 terms)/s^7
+
+    (the n-th derivative of 1/r: sum over k of (-1)^(n-k) (2n-2k-1)!! / r^(2n-2k+1) times the symmetrised
+    products of k deltas and n - 2k components of R).  A node of mass M and second moment I has the
+    potential -(M g + 1/2 I_jk D_jk g) (the quadrupole expansion of :func:`_multipole`), whose Taylor series
+    in the offset y = x - c of a target gives the acceleration
+
+        a_i(y) = A0_i + A1_ij y_j + 1/2 A2_ijk y_j y_k + 1/6 A3_ijkl y_j y_k y_l + 1/24 A4_ijklm y_j y_k y_l y_m
+        A0_i = M D_i + 1/2 I_jk D_ijk,   A1_il = M D_il + 1/2 I_jk D_ijkl,   A2_ilm = M D_ilm + 1/2 I_jk D_jkilm,
+        A3 = M D^(4),   A4 = M D^(5),   P0 = -M/s + 1/2 (tr I/s^3 - 3 R.I.R/s^5)
+
+    and the potential phi(y) = P0 - A0.y - 1/2 A1.yy - 1/6 A2.yyy - 1/24 A3.yyyy - 1/120 A4.yyyyy: the
+    acceleration of the monopole to fourth and of the quadrupole to second order in y, both truncation
+    errors of fifth order in (r_node + r_group)/|R| relative to M/R^2; the octupole left out of the node's
+    expansion is third order, as in the per-particle multipoles (odd moments of a node are often small).
+    The quadrupole contractions, written out (I R the vector I_jk R_k, R.I.R = R_j I_jk R_k)::
+
+        1/2 I_jk D_ijkl = 52.5 (R.I.R) R_i R_l/s^9 + 1.5 (2 I_il + tr I delta_il)/s^5
+                          - 7.5 [2 R_i (I R)_l + 2 R_l (I R)_i + tr I R_i R_l + (R.I.R) delta_il]/s^7
+        1/2 I_jk D_jkilm = -472.5 (R.I.R) R_i R_l R_m/s^11
+                           + 52.5 [tr I R_i R_l R_m + 2 ((I R)_i R_l R_m + 2 more) + (R.I.R)(delta_il R_m + 2 more)]/s^9
+                           - 7.5 [2 ((I R)_i delta_lm + 2 more) + ((tr I delta_lm + 2 I_lm) R_i + 2 more)]/s^7
+
+    (Cartesian multipole-to-local translation as in the fast multipole method of Greengard & Rokhlin 1987
+    and falcON: Dehnen 2000, ApJ 536, L39; Dehnen 2002, J. Comput. Phys. 179, 27, sec. 2.)  Returns the
+    L_COLS coefficients (P0 | A0 | A1 | A2 | A3 | A4 by sorted index tuples) summed over the list in order.
+    """
+    loc = ti.Vector([0.0 for _ in ti.static(range(L_COLS))])
+    for e in range(lbase, lbase + nl):
+        rx = cx - llist[0, e]
+        ry = cy - llist[1, e]
+        rz = cz - llist[2, e]
+        r = ti.Vector([rx, ry, rz])
+        mass = llist[3, e]
+        inv = 1.0 / ti.sqrt(rx * rx + ry * ry + rz * rz + eps2)
+        inv2 = inv * inv
+        j3 = inv * inv2                  # powers of 1/s
+        j5 = j3 * inv2
+        j7 = j5 * inv2
+        j9 = j7 * inv2
+        m3 = mass * j3
+        m5 = mass * j5
+        m7 = mass * j7
+        m9 = mass * j9
+        p0 = -mass * inv
+        a0 = -m3 * r
+        a1 = ti.Vector([3.0 * m5 * r[SYM2[k][0]] * r[SYM2[k][1]] - _E2[k] * m3 for k in ti.static(range(6))])
+        a2 = ti.Vector([-15.0 * m7 * r[SYM3[k][0]] * r[SYM3[k][1]] * r[SYM3[k][2]]
+                        + 3.0 * m5 * (_D3[k][0] * r[SYM3[k][0]] + _D3[k][1] * r[SYM3[k][1]]
+                                      + _D3[k][2] * r[SYM3[k][2]])
+                        for k in ti.static(range(10))])
+        a3 = ti.Vector([105.0 * m9 * r[SYM4[k][0]] * r[SYM4[k][1]] * r[SYM4[k][2]] * r[SYM4[k][3]]
+                        - 15.0 * m7 * (_D4[k][0] * r[SYM4[k][0]] * r[SYM4[k][1]]
+                                       + _D4[k][1] * r[SYM4[k][0]] * r[SYM4[k][2]]
+                                       + _D4[k][2] * r[SYM4[k][0]] * r[SYM4[k][3]]
+                                       + _D4[k][3] * r[SYM4[k][1]] * r[SYM4[k][2]]
+                                       + _D4[k][4] * r[SYM4[k][1]] * r[SYM4[k][3]]
+                                       + _D4[k][5] * r[SYM4[k][2]] * r[SYM4[k][3]])
+                        + 3.0 * m5 * _DD4[k]
+                        for k in ti.static(range(15))])
+        m11 = m9 * inv2
+        a4 = ti.Vector([0.0 for _ in ti.static(range(21))])
+        for k in ti.static(range(21)):
+            v = -945.0 * m11 * r[SYM5[k][0]] * r[SYM5[k][1]] * r[SYM5[k][2]] * r[SYM5[k][3]] * r[SYM5[k][4]]
+            for tp in ti.static(_D5[k][0]):
+                v += 105.0 * m9 * r[tp[0]] * r[tp[1]] * r[tp[2]]
+            for z in ti.static(_D5[k][1]):
+                v -= 15.0 * m7 * r[z]
+            a4[k] = v
+        if ti.static(quad):
+            mom = ti.Vector([llist[4 + q, e] for q in ti.static(range(6))])
+            ir = ti.Vector([mom[0] * rx + mom[3] * ry + mom[4] * rz, mom[3] * rx + mom[1] * ry + mom[5] * rz,
+                            mom[4] * rx + mom[5] * ry + mom[2] * rz])
+            rir = r.dot(ir)
+            tr = mom[0] + mom[1] + mom[2]
+            p0 += 0.5 * (tr * j3 - 3.0 * rir * j5)
+            a0 += j5 * ((1.5 * tr - 7.5 * rir * inv2) * r + 3.0 * ir)
+            a1 += ti.Vector([52.5 * rir * j9 * r[SYM2[k][0]] * r[SYM2[k][1]]
+                             - 7.5 * j7 * (2.0 * r[SYM2[k][0]] * ir[SYM2[k][1]] + 2.0 * r[SYM2[k][1]] * ir[SYM2[k][0]]
+                                           + tr * r[SYM2[k][0]] * r[SYM2[k][1]] + _E2[k] * rir)
+                             + 1.5 * j5 * (2.0 * mom[k] + _E2[k] * tr)
+                             for k in ti.static(range(6))])
+            j11 = j9 * inv2
+            for k in ti.static(range(10)):
+                # 1/2 I_jk D_jkilm for (i, l, m) = SYM3[k], per unit of the moments (see the docstring)
+                i, l, mm = ti.static(SYM3[k][0], SYM3[k][1], SYM3[k][2])
+                t0 = -472.5 * j11 * rir * r[i] * r[l] * r[mm]
+                t1 = 52.5 * j9 * (tr * r[i] * r[l] * r[mm]
+                                  + 2.0 * (ir[i] * r[l] * r[mm] + ir[l] * r[i] * r[mm] + ir[mm] * r[i] * r[l])
+                                  + rir * (_DELTA[i][l] * r[mm] + _DELTA[i][mm] * r[l] + _DELTA[l][mm] * r[i]))
+                t2 = -7.5 * j7 * (2.0 * (ir[i] * _DELTA[l][mm] + ir[l] * _DELTA[i][mm] + ir[mm] * _DELTA[i][l])
+                                  + (tr * _DELTA[l][mm] + 2.0 * mom[_PAIR[l][mm]]) * r[i]
+                                  + (tr * _DELTA[i][mm] + 2.0 * mom[_PAIR[i][mm]]) * r[l]
+                                  + (tr * _DELTA[i][l] + 2.0 * mom[_PAIR[i][l]]) * r[mm])
+                a2[k] += t0 + t1 + t2
+        loc += ti.Vector([p0] + [a0[d] for d in ti.static(range(3))] + [a1[q] for q in ti.static(range(6))]
+                         + [a2[q] for q in ti.static(range(10))] + [a3[q] for q in ti.static(range(15))]
+                         + [a4[q] for q in ti.static(range(21))])
+    return loc
+
+
+@ti.func
+def _l2p(loc, lo, hi, cx, cy, cz, xs: ti.template(), asort: ti.template()):
+    """Add the local expansion ``loc`` (see :func:`_m2l`) about c, evaluated at each particle lo..hi-1, to its
+    row of ``asort``: a_i = A0_i + A1_ij y_j + 1/2 A2_ijk y_j y_k + 1/6 A3_ijkl y_j y_k y_l
+    + 1/24 A4_ijklm y_j y_k y_l y_m and phi = P0 - A0.y - 1/2 A1.yy - 1/6 A2.yyy - 1/24 A3.yyyy
+    - 1/120 A4.yyyyy, y = x - c (full symmetric sums as sums over sorted index tuples times multiplicity)."""
+    for i in range(lo, hi):
+        y = ti.Vector([xs[i, 0] - cx, xs[i, 1] - cy, xs[i, 2] - cz])
+        y2 = ti.Vector([y[SYM2[k][0]] * y[SYM2[k][1]] for k in ti.static(range(6))])
+        y3 = ti.Vector([y[SYM3[k][0]] * y[SYM3[k][1]] * y[SYM3[k][2]] for k in ti.static(range(10))])
+        y4 = ti.Vector([y3[_S3[SYM4[k][:3]]] * y[SYM4[k][3]] for k in ti.static(range(15))])
+        a = ti.Vector([0.0, 0.0, 0.0])
+        for d in ti.static(range(3)):
+            s1 = 0.0
+            for u in ti.static(range(3)):
+                s1 += loc[4 + _C2[d][u][0]] * y[u]
+            s2 = 0.0
+            for u in ti.static(range(6)):
+                s2 += _C3[d][u][2] * loc[10 + _C3[d][u][0]] * y2[u]
+            s3 = 0.0
+            for u in ti.static(range(10)):
+                s3 += _C4[d][u][2] * loc[20 + _C4[d][u][0]] * y3[u]
+            s4 = 0.0
+            for u in ti.static(range(15)):
+                s4 += _C5[d][u][2] * loc[35 + _C5[d][u][0]] * y4[u]
+            a[d] = loc[1 + d] + s1 + 0.5 * s2 + s3 / 6.0 + s4 / 24.0
+        q1 = 0.0
+        for d in ti.static(range(3)):
+            q1 += loc[1 + d] * y[d]
+        q2 = 0.0
+        for k in ti.static(range(6)):
+            q2 += _P2[k] * loc[4 + k] * y2[k]
+        q3 = 0.0
+        for k in ti.static(range(10)):
+            q3 += _P3[k] * loc[10 + k] * y3[k]
+        q4 = 0.0
+        for k in ti.static(range(15)):
+            q4 += _P4[k] * loc[20 + k] * y4[k]
+        q5 = 0.0
+        for k in ti.static(range(21)):
+            q5 += _P5[k] * loc[35 + k] * y4[_S4[SYM5[k][:4]]] * y[SYM5[k][4]]
+        asort[i, 0] = asort[i, 0] + a[0]
+        asort[i, 1] = asort[i, 1] + a[1]
+        asort[i, 2] = asort[i, 2] + a[2]
+        asort[i, 3] = asort[i, 3] + loc[0] - q1 - 0.5 * q2 - q3 / 6.0 - q4 / 24.0 - q5 / 120.0
 
 
 # Iterations per chunk of the walk's outer loop on the CPU (see walk_kernel): Taichi's CPU range-for makes
@@ -479,32 +721,54 @@ CPU_GRAIN = 1024
 
 
 @ti.kernel
-def walk_kernel(n: ti.i32, nb: ti.i32, nchunk: ti.i32, mcap: ti.i32, pcap: ti.i32, xs: ti.types.ndarray(),
+def walk_kernel(n: ti.i32, nsb: ti.i32, nchunk: ti.i32, mcap: ti.i32, pcap: ti.i32, xs: ti.types.ndarray(),
                 ms: ti.types.ndarray(), hs: ti.types.ndarray(), brow: ti.types.ndarray(),
-                bfirst: ti.types.ndarray(), skip: ti.types.ndarray(), lo_row: ti.types.ndarray(),
+                bfirst: ti.types.ndarray(), sbrow: ti.types.ndarray(), sbb: ti.types.ndarray(),
+                pend: ti.types.ndarray(), qcap: ti.i32, group_size: ti.i32, pend_rad: float,
+                skip: ti.types.ndarray(), lo_row: ti.types.ndarray(),
                 wnode: ti.types.ndarray(), wmom: ti.types.ndarray(), mlist: ti.types.ndarray(),
-                plist: ti.types.ndarray(), pidx: ti.types.ndarray(), leaf_size: ti.i32, eps2: float,
-                mode: ti.template(), quad: ti.template(), asort: ti.types.ndarray(), stats: ti.types.ndarray(),
-                grain: ti.template()):
-    """Group walk in two phases: per bucket, one stackless depth-first walk over the DFS rows builds an
-    interaction list, then every particle of the bucket sums that list.
+                plist: ti.types.ndarray(), pidx: ti.types.ndarray(), llist: ti.types.ndarray(), lcap: ti.i32,
+                theta_l: float, leaf_size: ti.i32, eps2: float, mode: ti.template(), quad: ti.template(),
+                asort: ti.types.ndarray(), stats: ti.types.ndarray(), grain: ti.template()):
+    """Two-level group walk with local expansions: per super-bucket S a walk that collects the far field of
+    S into one local expansion and leaves the rest of the tree to its buckets as a list of DFS row ranges;
+    per bucket B of S a walk of those ranges that builds B's local expansion and an interaction list, then
+    every particle of B sums the list and evaluates both expansions.
 
-    For a bucket B (box [b_lo, b_hi], largest smoothing length h_B) a node is accepted as a multipole for
-    every particle of B when the distance from the node's com to the box exceeds r_open = l/theta +
-    |com - centre| (so it does for each particle: the per-particle Barnes-Hut criterion holds a fortiori)
-    *and* the box is disjoint from the node's box inflated by h_B + h_max(node) (kernel softening: every pair
-    is then beyond 2 h_ij, where the Newtonian multipole is exact in the softening).  The particles of an
-    opened node with at most ``leaf_size`` particles go to the list one by one, summed pair by pair
-    (softened), self pair left out.  An accepted node's com, mass and second moment are copied into the
-    list, so the evaluation streams contiguous memory (see :func:`_flush`).
+    Super-bucket S (the largest nodes with at most SUPER_SIZE particles, box [s_lo, s_hi], centre c_S =
+    box centre, radius r_S = half its diagonal, largest smoothing length h_S), walked from the root: a node
+    (com, radius r_node about its com, see W_RAD) with |com - c_S| theta_L > r_node + r_S whose box inflated
+    by h_S + h_max(node) is disjoint from S's box goes into S's local expansion (:func:`_m2l`; the
+    expansion converges for every target in S and no pair is within the softening support).  A node that
+    is not, but has at most ``group_size`` particles, or r_node <= ``pend_rad`` r_S, or is a multipole for
+    the whole of S (the criterion below on S's box, which then holds for each bucket of S), is *pending*:
+    its row range [row, skip) is left to the buckets (adjacent ranges merged).  Any other node is opened.
+    ``qcap`` ranges per chunk; when they run out, the last one is the rest of the tree from the current
+    row (any remaining rows are a valid walk range), so any walk fits.
 
-    The buckets are split into ``nchunk`` contiguous chunks, one per outer (parallel) iteration, each with
-    its own list scratch (``mcap`` multipole and ``pcap`` particle columns); a list that fills up is
+    Bucket B (box [b_lo, b_hi], centre c_B, radius r_B, h_B), walked over S's pending ranges in order: a
+    node goes into B's local expansion by the same criterion with (c_B, r_B, h_B); else it is accepted as a
+    multipole for every particle of B when the distance from the node's com to B's box exceeds r_open =
+    l/theta + |com - centre| (so it does for each particle: the per-particle Barnes-Hut criterion holds a
+    fortiori) *and* the box is disjoint from the node's box inflated by h_B + h_max(node) (kernel softening:
+    every pair is then beyond 2 h_ij, where the Newtonian multipole is exact in the softening).  The
+    particles of an opened node with at most ``leaf_size`` particles go to the list one by one, summed pair
+    by pair (softened), self pair left out.  An accepted node's com, mass and second moment are copied into
+    the list, so the evaluation streams contiguous memory (see :func:`_flush`); the nodes of a local
+    expansion likewise into ``llist`` (``lcap`` columns per chunk), summed into the expansion's
+    coefficients whenever full.  Each particle of B then adds B's and S's expansions (:func:`_l2p`).  Every
+    node of the tree thus acts on every particle exactly once, through S's expansion, B's, B's multipole
+    list or B's pair list.  theta_L = 0: no local expansions (S's walk only splits the tree), the
+    single-level group walk with the same interactions.
+
+    The super-buckets are split into ``nchunk`` contiguous chunks, one per outer (parallel) iteration, each
+    with its own list scratch (``mcap`` multipole and ``pcap`` particle columns); a list that fills up is
     evaluated and emptied (so any walk fits).  Each bucket accumulates into its own rows of ``asort``
     (sorted order, columns a_x a_y a_z phi, per G) in a fixed order: a bucket's result depends neither on
     the others nor on the thread count (bit-reproducible).  With group size 1 every bucket is one particle:
-    the classical per-particle walk.  stats[c] = (multipole, pair) interactions summed by chunk c (the self
-    pair counted).
+    the classical per-particle walk.  stats[c] = (multipole, pair, local) interactions summed by chunk c
+    (the self pair counted; local: node-to-expansion terms of S's and B's).  ``sbb[s] .. sbb[s+1]-1`` are
+    the buckets of super-bucket s.
 
     ``grain``: the outer loop runs over nchunk x grain iterations of which every grain-th walks chunk
     t / grain.  Taichi's CPU backend gives each thread-pool task at least 512 consecutive iterations of a
@@ -513,79 +777,189 @@ def walk_kernel(n: ti.i32, nb: ti.i32, nchunk: ti.i32, mcap: ti.i32, pcap: ti.i3
     holds one chunk and the threads share the chunks dynamically.  grain = 1 on CUDA.
     """
     end = 2 * n - 1
+    tl2 = theta_l * theta_l
     for t in range(nchunk * grain):
         if t % grain != 0:
             continue
         c = t // grain
         mbase = c * mcap
         pbase = c * pcap
+        lbase = c * lcap
+        qbase = c * qcap
         n_mult = ti.i64(0)
         n_pair = ti.i64(0)
-        for b in range(c * nb // nchunk, (c + 1) * nb // nchunk):
-            br = brow[b]
-            lo = bfirst[b]
-            hi = lo + (skip[br] - br + 1) // 2
-            sup_b = 0.0
+        n_loc = ti.i64(0)
+        for sb in range(c * nsb // nchunk, (c + 1) * nsb // nchunk):
+            # -- phase 0, the super-bucket S: its local expansion and the pending ranges of its buckets
+            sr = sbrow[sb]
+            sup_s = 0.0
             if ti.static(mode == KERNEL):
-                sup_b = wnode[br, W_HMAX]
-            blo = ti.Vector([wnode[br, W_BOX + 0], wnode[br, W_BOX + 1], wnode[br, W_BOX + 2]])
-            bhi = ti.Vector([wnode[br, W_BOX + 3], wnode[br, W_BOX + 4], wnode[br, W_BOX + 5]])
-            for i in range(lo, hi):
-                for q in ti.static(range(4)):
-                    asort[i, q] = 0.0
-            nm = 0
-            npr = 0
+                sup_s = wnode[sr, W_HMAX]
+            slo = ti.Vector([wnode[sr, W_BOX + 0], wnode[sr, W_BOX + 1], wnode[sr, W_BOX + 2]])
+            shi = ti.Vector([wnode[sr, W_BOX + 3], wnode[sr, W_BOX + 4], wnode[sr, W_BOX + 5]])
+            scen = 0.5 * (slo + shi)
+            r_s = 0.5 * (shi - slo).norm()
+            r_pend = pend_rad * r_s
+            sloc = ti.Vector([0.0 for _ in ti.static(range(L_COLS))])
+            nl = 0
+            nls = 0
+            npend = 0
             cur = 0
             while cur < end:
                 nxt = skip[cur]
+                if npend == qcap - 1:                  # last slot: the rest of the tree, unresolved
+                    pend[qbase + npend, 0] = cur
+                    pend[qbase + npend, 1] = end
+                    npend += 1
+                    break
                 cnt = (nxt - cur + 1) // 2
-                com = ti.Vector([wnode[cur, W_COM], wnode[cur, W_COM + 1], wnode[cur, W_COM + 2]])
-                accept = False
+                local = False
                 if cnt > 1:
-                    gap = ti.max(blo - com, 0.0) + ti.max(com - bhi, 0.0)
-                    if gap.dot(gap) > wnode[cur, W_ROPEN2]:
-                        sup = sup_b
+                    com = ti.Vector([wnode[cur, W_COM], wnode[cur, W_COM + 1], wnode[cur, W_COM + 2]])
+                    dc = com - scen
+                    rr = wnode[cur, W_RAD] + r_s
+                    if dc.dot(dc) * tl2 > rr * rr:
+                        sup = sup_s
                         if ti.static(mode == KERNEL):
                             sup += wnode[cur, W_HMAX]
                         for d in ti.static(range(3)):
-                            if blo[d] > wnode[cur, W_BOX + 3 + d] + sup or bhi[d] < wnode[cur, W_BOX + d] - sup:
-                                accept = True
-                if accept:
-                    if nm == mcap:
-                        _flush(mbase, pbase, nm, 0, lo, hi, xs, hs, mlist, plist, pidx, eps2, mode, quad, asort)
-                        n_mult += nm * (hi - lo)
-                        nm = 0
-                    e = mbase + nm
-                    for d in ti.static(range(3)):
-                        mlist[d, e] = com[d]
-                    mlist[3, e] = wnode[cur, W_MASS]
-                    if ti.static(quad):
-                        for q in ti.static(range(6)):
-                            mlist[4 + q, e] = wmom[cur, q]
-                    nm += 1
-                    cur = nxt
-                elif cnt <= leaf_size:
-                    if npr + cnt > pcap:
-                        _flush(mbase, pbase, 0, npr, lo, hi, xs, hs, mlist, plist, pidx, eps2, mode, quad, asort)
-                        n_pair += npr * (hi - lo)
-                        npr = 0
-                    jlo = lo_row[cur]
-                    for j in range(jlo, jlo + cnt):
-                        e = pbase + npr
+                            if slo[d] > wnode[cur, W_BOX + 3 + d] + sup or shi[d] < wnode[cur, W_BOX + d] - sup:
+                                local = True
+                    if local:
+                        if nl == lcap:
+                            sloc += _m2l(lbase, nl, scen[0], scen[1], scen[2], llist, eps2, quad)
+                            nls += nl
+                            nl = 0
+                        e = lbase + nl
                         for d in ti.static(range(3)):
-                            plist[d, e] = xs[j, d]
-                        plist[3, e] = ms[j]
-                        plist[4, e] = hs[j]
-                        pidx[e] = j
-                        npr += 1
+                            llist[d, e] = com[d]
+                        llist[3, e] = wnode[cur, W_MASS]
+                        if ti.static(quad):
+                            for q in ti.static(range(6)):
+                                llist[4 + q, e] = wmom[cur, q]
+                        nl += 1
+                pending = cnt <= group_size or wnode[cur, W_RAD] <= r_pend
+                if not local and not pending:          # a multipole for every bucket of S: their walks decide
+                    com = ti.Vector([wnode[cur, W_COM], wnode[cur, W_COM + 1], wnode[cur, W_COM + 2]])
+                    gap = ti.max(slo - com, 0.0) + ti.max(com - shi, 0.0)
+                    pending = gap.dot(gap) > wnode[cur, W_ROPEN2]
+                if local:
+                    cur = nxt
+                elif pending:
+                    if npend > 0 and pend[qbase + npend - 1, 1] == cur:
+                        pend[qbase + npend - 1, 1] = nxt      # adjacent to the last range: extend it
+                    else:
+                        pend[qbase + npend, 0] = cur
+                        pend[qbase + npend, 1] = nxt
+                        npend += 1
                     cur = nxt
                 else:
                     cur += 1
-            _flush(mbase, pbase, nm, npr, lo, hi, xs, hs, mlist, plist, pidx, eps2, mode, quad, asort)
-            n_mult += nm * (hi - lo)
-            n_pair += npr * (hi - lo)
+            if nl > 0 or nls > 0:
+                sloc += _m2l(lbase, nl, scen[0], scen[1], scen[2], llist, eps2, quad)
+            n_loc += nls + nl
+            s_local = nl > 0 or nls > 0
+            for b in range(sbb[sb], sbb[sb + 1]):
+                # -- phases 1 and 2, a bucket B of S: walk of the pending ranges, then the lists
+                br = brow[b]
+                lo = bfirst[b]
+                hi = lo + (skip[br] - br + 1) // 2
+                sup_b = 0.0
+                if ti.static(mode == KERNEL):
+                    sup_b = wnode[br, W_HMAX]
+                blo = ti.Vector([wnode[br, W_BOX + 0], wnode[br, W_BOX + 1], wnode[br, W_BOX + 2]])
+                bhi = ti.Vector([wnode[br, W_BOX + 3], wnode[br, W_BOX + 4], wnode[br, W_BOX + 5]])
+                for i in range(lo, hi):
+                    for q in ti.static(range(4)):
+                        asort[i, q] = 0.0
+                cen = 0.5 * (blo + bhi)
+                r_b = 0.5 * (bhi - blo).norm()
+                loc = ti.Vector([0.0 for _ in ti.static(range(L_COLS))])
+                nm = 0
+                npr = 0
+                nl = 0
+                nlb = 0                     # local-list entries of this bucket already flushed into loc
+                for iq in range(npend):
+                    cur = pend[qbase + iq, 0]
+                    qend = pend[qbase + iq, 1]
+                    while cur < qend:
+                        nxt = skip[cur]
+                        cnt = (nxt - cur + 1) // 2
+                        com = ti.Vector([wnode[cur, W_COM], wnode[cur, W_COM + 1], wnode[cur, W_COM + 2]])
+                        accept = False
+                        local = False
+                        if cnt > 1:
+                            dc = com - cen
+                            rr = wnode[cur, W_RAD] + r_b
+                            local = dc.dot(dc) * tl2 > rr * rr
+                            gap = ti.max(blo - com, 0.0) + ti.max(com - bhi, 0.0)
+                            if local or gap.dot(gap) > wnode[cur, W_ROPEN2]:
+                                sup = sup_b
+                                if ti.static(mode == KERNEL):
+                                    sup += wnode[cur, W_HMAX]
+                                for d in ti.static(range(3)):
+                                    if blo[d] > wnode[cur, W_BOX + 3 + d] + sup or bhi[d] < wnode[cur, W_BOX + d] - sup:
+                                        accept = True
+                            local = local and accept
+                        if local:
+                            if nl == lcap:
+                                loc += _m2l(lbase, nl, cen[0], cen[1], cen[2], llist, eps2, quad)
+                                n_loc += nl
+                                nlb += nl
+                                nl = 0
+                            e = lbase + nl
+                            for d in ti.static(range(3)):
+                                llist[d, e] = com[d]
+                            llist[3, e] = wnode[cur, W_MASS]
+                            if ti.static(quad):
+                                for q in ti.static(range(6)):
+                                    llist[4 + q, e] = wmom[cur, q]
+                            nl += 1
+                            cur = nxt
+                        elif accept:
+                            if nm == mcap:
+                                _flush(mbase, pbase, nm, 0, lo, hi, xs, hs, mlist, plist, pidx, eps2, mode, quad, asort)
+                                n_mult += nm * (hi - lo)
+                                nm = 0
+                            e = mbase + nm
+                            for d in ti.static(range(3)):
+                                mlist[d, e] = com[d]
+                            mlist[3, e] = wnode[cur, W_MASS]
+                            if ti.static(quad):
+                                for q in ti.static(range(6)):
+                                    mlist[4 + q, e] = wmom[cur, q]
+                            nm += 1
+                            cur = nxt
+                        elif cnt <= leaf_size:
+                            if npr + cnt > pcap:
+                                _flush(mbase, pbase, 0, npr, lo, hi, xs, hs, mlist, plist, pidx, eps2, mode, quad,
+                                       asort)
+                                n_pair += npr * (hi - lo)
+                                npr = 0
+                            jlo = lo_row[cur]
+                            for j in range(jlo, jlo + cnt):
+                                e = pbase + npr
+                                for d in ti.static(range(3)):
+                                    plist[d, e] = xs[j, d]
+                                plist[3, e] = ms[j]
+                                plist[4, e] = hs[j]
+                                pidx[e] = j
+                                npr += 1
+                            cur = nxt
+                        else:
+                            cur += 1
+                _flush(mbase, pbase, nm, npr, lo, hi, xs, hs, mlist, plist, pidx, eps2, mode, quad, asort)
+                n_mult += nm * (hi - lo)
+                n_pair += npr * (hi - lo)
+                if nl > 0 or nlb > 0:
+                    loc += _m2l(lbase, nl, cen[0], cen[1], cen[2], llist, eps2, quad)
+                    _l2p(loc, lo, hi, cen[0], cen[1], cen[2], xs, asort)
+                if s_local:
+                    _l2p(sloc, lo, hi, scen[0], scen[1], scen[2], xs, asort)
+                n_loc += nl
         stats[c, 0] = n_mult
         stats[c, 1] = n_pair
+        stats[c, 2] = n_loc
 
 
 @ti.kernel
