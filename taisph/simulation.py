@@ -41,6 +41,7 @@ from taisph.sph.hydro import (
     pack_kinematics,
     pack_stress,
     pack_width,
+    pair_rates,
     stress_and_artificial_stress,
 )
 from taisph.sph.process import RateProcess
@@ -171,20 +172,29 @@ class Simulation:
             process.prepare(self)
         if not self.grid.still_valid(st.x, st.sml, n):
             self.grid.build(st.x, st.sml, n)
+        vis = sph.viscosity
+        art = sph.artificial_stress
+        art_eps = art.epsilon if art.enabled else 0.0
+        corr = int(sph.tensorial_correction)
         pack_kinematics(st.x, st.v, st.m, st.rho, st.sml, n, self.pack, d)
-        density_gradients(self.pack, self.grid.nbr, self.grid.nnb, n, int(sph.tensorial_correction), sph.xsph,
-                          st.rho_sum, st.drho, st.eps_dot, st.rot, st.divv, st.dxdt, kind, d,
-                          self._velocity_gradient)
         if sph.density == "summation":
+            # pass B needs the summed density's EOS: two neighbour loops with the stress between them
+            density_gradients(self.pack, self.grid.nbr, self.grid.nnb, n, corr, sph.xsph, st.rho_sum, st.drho,
+                              st.eps_dot, st.rot, st.divv, st.dxdt, kind, d, self._velocity_gradient)
             ops.copy(st.rho, st.rho_sum)
             ops.fill(st.drho, 0.0)
-        self._stress()
+            self._stress()
+            pack_stress(st.rho, st.cs, st.dx0, st.sigma, st.art_stress, n, self.pack, kind, d)
+            forces(self.pack, self.grid.nbr, self.grid.nnb, n, vis.alpha, vis.beta, art_eps, art.n, st.dvdt,
+                   st.du, st.max_mu, kind, d, self._isotropic)
+        else:
+            # the stress depends on the state only: both passes in one neighbour loop (bit-identical)
+            self._stress()
+            pack_stress(st.rho, st.cs, st.dx0, st.sigma, st.art_stress, n, self.pack, kind, d)
+            pair_rates(self.pack, self.grid.nbr, self.grid.nnb, n, corr, sph.xsph, st.rho_sum, st.drho,
+                       st.eps_dot, st.rot, st.divv, st.dxdt, vis.alpha, vis.beta, art_eps, art.n, st.dvdt, st.du,
+                       st.max_mu, kind, d, self._velocity_gradient, self._isotropic)
         stress_rate(st.S, st.eps_dot, st.rot, st.alpha_p, st.mat, self.mp, n, st.dS, d)
-        vis = sph.viscosity
-        pack_stress(st.rho, st.cs, st.dx0, st.sigma, st.art_stress, n, self.pack, kind, d)
-        art = sph.artificial_stress
-        forces(self.pack, self.grid.nbr, self.grid.nnb, n, vis.alpha, vis.beta, art.epsilon if art.enabled else 0.0,
-               art.n, st.dvdt, st.du, st.max_mu, kind, d, self._isotropic)
         for process in self.processes:
             process.rate(self)
         if self.gravity is not None:

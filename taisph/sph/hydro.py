@@ -134,47 +134,8 @@ def density_gradients(pk: ti.types.ndarray(), nbr: ti.types.ndarray(), nnb: ti.t
     taken as a scalar, ∇·v_i = Σ_j (m_j/ρ_j)(v_j − v_i)·∇_i W_ij = −(dρ_i/dt)/ρ_i, and ε̇, R are not written.
     """
     for i in range(n):
-        xi = _pvec(pk, i, ti.static(_o("x", dim)), dim)
-        vi = _pvec(pk, i, ti.static(_o("v", dim)), dim)
-        hi = pk[i, ti.static(_o("h", dim))]
-        rhoi = pk[i, ti.static(_o("rho", dim))]
-        grad = ti.Matrix.zero(float, dim, dim)
-        lmat = ti.Matrix.zero(float, dim, dim)
-        rs = pk[i, ti.static(_o("m", dim))] * kernel_w(0.0, hi, kind, dim)
-        dr = 0.0
-        xs = ti.Vector.zero(float, dim)
-        for k in range(nnb[i]):
-            j = nbr[i, k]
-            xij, r, hij, w, gw, inside = _pair(pk, xi, hi, j, kind, dim)
-            if not inside:   # in the list's skin only
-                continue
-            vj = _pvec(pk, j, ti.static(_o("v", dim)), dim)
-            mj = pk[j, ti.static(_o("m", dim))]
-            rhoj = pk[j, ti.static(_o("rho", dim))]
-            vol = mj / rhoj
-            dvji = vj - vi
-            if ti.static(gradient):
-                grad += vol * dvji.outer_product(gw)
-                if correction:
-                    lmat += vol * (-xij).outer_product(gw)
-            dr -= vol * dvji.dot(gw)
-            rs += mj * w
-            xs += (2.0 * mj / (rhoi + rhoj) * w) * dvji
-        if ti.static(gradient):
-            if correction:
-                det = lmat.determinant()
-                if ti.abs(det) > 1e-6 * lmat.norm_sqr() ** (0.5 * dim) and nnb[i] > dim:
-                    grad = grad @ lmat.inverse()
-            sym = 0.5 * (grad + grad.transpose())
-            anti = 0.5 * (grad - grad.transpose())
-            store_matrix(eps_dot, i, sym, dim)
-            store_matrix(rot, i, anti, dim)
-            divv[i] = grad.trace()
-        else:
-            divv[i] = -dr
-        drho[i] = rhoi * dr
-        rho_sum[i] = rs
-        store_vector(dxdt, i, vi + xsph * xs, dim)
+        _pair_sums(i, pk, nbr, nnb, correction, xsph, rho_sum, drho, eps_dot, rot, divv, dxdt,
+                   0.0, 0.0, 0.0, 0.0, dxdt, divv, divv, kind, dim, gradient, True, True, False)
 
 
 @ti.kernel
@@ -229,8 +190,32 @@ def forces(pk: ti.types.ndarray(), nbr: ti.types.ndarray(), nnb: ti.types.ndarra
     σ/ρ² instead of two d×d matrices; ``art_eps`` must then be 0.
     """
     for i in range(n):
-        _forces_particle(i, pk, nbr, nnb, visc_alpha, visc_beta, art_eps, art_n, dvdt, du, max_mu, kind, dim,
-                         isotropic)
+        _pair_sums(i, pk, nbr, nnb, 0, 0.0, du, du, dvdt, dvdt, du, dvdt,
+                   visc_alpha, visc_beta, art_eps, art_n, dvdt, du, max_mu, kind, dim, False, isotropic,
+                   False, True)
+
+
+@ti.kernel
+def pair_rates(pk: ti.types.ndarray(), nbr: ti.types.ndarray(), nnb: ti.types.ndarray(), n: ti.i32,
+               correction: ti.i32, xsph: float,
+               rho_sum: ti.types.ndarray(), drho: ti.types.ndarray(), eps_dot: ti.types.ndarray(),
+               rot: ti.types.ndarray(), divv: ti.types.ndarray(), dxdt: ti.types.ndarray(),
+               visc_alpha: float, visc_beta: float, art_eps: float, art_n: float,
+               dvdt: ti.types.ndarray(), du: ti.types.ndarray(), max_mu: ti.types.ndarray(),
+               kind: ti.template(), dim: ti.template(), gradient: ti.template(), isotropic: ti.template()):
+    """Passes A and B in one neighbour loop, for runs with the continuity density.
+
+    Pass B reads ρ_j, c_j and σ_j/ρ_j² of the state, which pass A does not change unless the density is a
+    summation: then the two passes must run one after the other (:func:`density_gradients`, then the EOS,
+    then :func:`forces`).  Otherwise one loop computes each pair's x_ij, r_ij, W_ij and ∇_i W_ij once and
+    accumulates every sum of both passes in the same order and with the same expressions as the two
+    separate passes, so the results are bit-identical to them.  The packed rows must hold the stress
+    columns (:func:`pack_stress`) before the call.
+    """
+    for i in range(n):
+        _pair_sums(i, pk, nbr, nnb, correction, xsph, rho_sum, drho, eps_dot, rot, divv, dxdt,
+                   visc_alpha, visc_beta, art_eps, art_n, dvdt, du, max_mu, kind, dim, gradient, isotropic,
+                   True, True)
 
 
 @ti.func
@@ -249,25 +234,44 @@ def _viscosity(xij, r, hij, vij, ci, rhoi, j, pk: ti.template(), visc_alpha, vis
 
 
 @ti.func
-def _forces_particle(i, pk: ti.template(), nbr: ti.template(), nnb: ti.template(), visc_alpha, visc_beta,
-                     art_eps, art_n, dvdt: ti.template(), du: ti.template(), max_mu: ti.template(),
-                     kind: ti.template(), dim: ti.template(), isotropic: ti.template()):
-    """Pass B for particle i; ``isotropic`` (compile time) takes σ/ρ² = s I and no artificial stress."""
+def _pair_sums(i, pk: ti.template(), nbr: ti.template(), nnb: ti.template(), correction, xsph,
+               rho_sum: ti.template(), drho: ti.template(), eps_dot: ti.template(), rot: ti.template(),
+               divv: ti.template(), dxdt: ti.template(), visc_alpha, visc_beta, art_eps, art_n,
+               dvdt: ti.template(), du: ti.template(), max_mu: ti.template(), kind: ti.template(),
+               dim: ti.template(), gradient: ti.template(), isotropic: ti.template(), do_a: ti.template(),
+               do_b: ti.template()):
+    """The neighbour sums of particle i: those of pass A if ``do_a``, of pass B if ``do_b`` (compile time).
+
+    Pass B's ``isotropic`` form takes σ/ρ² = s I and no artificial stress.  The arrays of a pass that is not
+    done are not touched.
+    """
     xi = _pvec(pk, i, ti.static(_o("x", dim)), dim)
     vi = _pvec(pk, i, ti.static(_o("v", dim)), dim)
     hi = pk[i, ti.static(_o("h", dim))]
     rhoi = pk[i, ti.static(_o("rho", dim))]
-    ci = pk[i, ti.static(_o("cs", dim))]
-    s_i = pk[i, ti.static(_o("sig", dim))]          # s_i, the isotropic σ_i/ρ_i²
+    # pass A
+    grad = ti.Matrix.zero(float, dim, dim)
+    lmat = ti.Matrix.zero(float, dim, dim)
+    rs = 0.0
+    if ti.static(do_a):
+        rs = pk[i, ti.static(_o("m", dim))] * kernel_w(0.0, hi, kind, dim)
+    dr = 0.0
+    xs = ti.Vector.zero(float, dim)
+    # pass B
+    ci = 0.0
+    s_i = 0.0          # s_i, the isotropic σ_i/ρ_i²
     dxi = 0.0
     wdpi = 0.0
     si = ti.Matrix.zero(float, dim, dim)
     ri = ti.Matrix.zero(float, dim, dim)
-    if ti.static(not isotropic):
-        dxi = pk[i, ti.static(_o("dx0", dim))]
-        wdpi = pk[i, ti.static(_o("wdp", dim))]
-        si = _pmat(pk, i, ti.static(_o("sig", dim)), dim)
-        ri = _pmat(pk, i, ti.static(_o("art", dim)), dim)
+    if ti.static(do_b):
+        ci = pk[i, ti.static(_o("cs", dim))]
+        s_i = pk[i, ti.static(_o("sig", dim))]
+        if ti.static(not isotropic):
+            dxi = pk[i, ti.static(_o("dx0", dim))]
+            wdpi = pk[i, ti.static(_o("wdp", dim))]
+            si = _pmat(pk, i, ti.static(_o("sig", dim)), dim)
+            ri = _pmat(pk, i, ti.static(_o("art", dim)), dim)
     acc = ti.Vector.zero(float, dim)
     de = 0.0
     mu_max = 0.0
@@ -276,33 +280,63 @@ def _forces_particle(i, pk: ti.template(), nbr: ti.template(), nnb: ti.template(
         xij, r, hij, w, gw, inside = _pair(pk, xi, hi, j, kind, dim)
         if not inside:   # in the list's skin only
             continue
-        vij = vi - _pvec(pk, j, ti.static(_o("v", dim)), dim)
-        pi_ij, neg_mu = _viscosity(xij, r, hij, vij, ci, rhoi, j, pk, visc_alpha, visc_beta, dim)
-        mu_max = ti.max(mu_max, neg_mu)
+        vj = _pvec(pk, j, ti.static(_o("v", dim)), dim)
         mj = pk[j, ti.static(_o("m", dim))]
-        if ti.static(isotropic):
-            acc += (mj * (s_i + pk[j, ti.static(_o("sig", dim))] - pi_ij)) * gw
-            de += mj * (0.5 * pi_ij - s_i) * vij.dot(gw)
+        if ti.static(do_a):
+            rhoj = pk[j, ti.static(_o("rho", dim))]
+            vol = mj / rhoj
+            dvji = vj - vi
+            if ti.static(gradient):
+                grad += vol * dvji.outer_product(gw)
+                if correction:
+                    lmat += vol * (-xij).outer_product(gw)
+            dr -= vol * dvji.dot(gw)
+            rs += mj * w
+            xs += (2.0 * mj / (rhoi + rhoj) * w) * dvji
+        if ti.static(do_b):
+            vij = vi - vj
+            pi_ij, neg_mu = _viscosity(xij, r, hij, vij, ci, rhoi, j, pk, visc_alpha, visc_beta, dim)
+            mu_max = ti.max(mu_max, neg_mu)
+            if ti.static(isotropic):
+                acc += (mj * (s_i + pk[j, ti.static(_o("sig", dim))] - pi_ij)) * gw
+                de += mj * (0.5 * pi_ij - s_i) * vij.dot(gw)
+            else:
+                a_pair = si + _pmat(pk, j, ti.static(_o("sig", dim)), dim)
+                if art_eps > 0.0:
+                    dxj = pk[j, ti.static(_o("dx0", dim))]
+                    w_dp = wdpi   # W(Δp, h_ij) of the pair: particle i's own value when h and Δp agree
+                    if dxj != dxi or pk[j, ti.static(_o("h", dim))] != hi:
+                        w_dp = kernel_w(0.5 * (dxi + dxj), hij, kind, dim)
+                    if w_dp > 0.0:
+                        f = w / w_dp
+                        fn = 0.0
+                        if art_n == 4.0:
+                            f2 = f * f
+                            fn = f2 * f2
+                        else:
+                            fn = ti.pow(f, art_n)
+                        q_pair = (ri + _pmat(pk, j, ti.static(_o("art", dim)), dim)) * fn
+                        de -= 0.5 * mj * vij.dot(q_pair @ gw)
+                        a_pair += q_pair
+                acc += mj * (a_pair @ gw - pi_ij * gw)
+                de += mj * (-vij.dot(si @ gw) + 0.5 * pi_ij * vij.dot(gw))
+    if ti.static(do_a):
+        if ti.static(gradient):
+            if correction:
+                det = lmat.determinant()
+                if ti.abs(det) > 1e-6 * lmat.norm_sqr() ** (0.5 * dim) and nnb[i] > dim:
+                    grad = grad @ lmat.inverse()
+            sym = 0.5 * (grad + grad.transpose())
+            anti = 0.5 * (grad - grad.transpose())
+            store_matrix(eps_dot, i, sym, dim)
+            store_matrix(rot, i, anti, dim)
+            divv[i] = grad.trace()
         else:
-            a_pair = si + _pmat(pk, j, ti.static(_o("sig", dim)), dim)
-            if art_eps > 0.0:
-                dxj = pk[j, ti.static(_o("dx0", dim))]
-                w_dp = wdpi   # W(Δp, h_ij) of the pair: particle i's own value when h and Δp agree
-                if dxj != dxi or pk[j, ti.static(_o("h", dim))] != hi:
-                    w_dp = kernel_w(0.5 * (dxi + dxj), hij, kind, dim)
-                if w_dp > 0.0:
-                    f = w / w_dp
-                    fn = 0.0
-                    if art_n == 4.0:
-                        f2 = f * f
-                        fn = f2 * f2
-                    else:
-                        fn = ti.pow(f, art_n)
-                    q_pair = (ri + _pmat(pk, j, ti.static(_o("art", dim)), dim)) * fn
-                    de -= 0.5 * mj * vij.dot(q_pair @ gw)
-                    a_pair += q_pair
-            acc += mj * (a_pair @ gw - pi_ij * gw)
-            de += mj * (-vij.dot(si @ gw) + 0.5 * pi_ij * vij.dot(gw))
-    store_vector(dvdt, i, acc, dim)
-    du[i] = de
-    max_mu[i] = mu_max
+            divv[i] = -dr
+        drho[i] = rhoi * dr
+        rho_sum[i] = rs
+        store_vector(dxdt, i, vi + xsph * xs, dim)
+    if ti.static(do_b):
+        store_vector(dvdt, i, acc, dim)
+        du[i] = de
+        max_mu[i] = mu_max
