@@ -174,8 +174,8 @@ class Simulation:
             self.grid.build(st.x, st.sml, n)
         vis = sph.viscosity
         art = sph.artificial_stress
-        art_eps = art.epsilon if art.enabled else 0.0
-        corr = int(sph.tensorial_correction)
+        art_on = bool(art.enabled and art.epsilon > 0.0)   # compile-time switches of the pair loops
+        corr = bool(sph.tensorial_correction)
         pack_kinematics(st.x, st.v, st.m, st.rho, st.sml, n, self.pack, d)
         if sph.density == "summation":
             # pass B needs the summed density's EOS: two neighbour loops with the stress between them
@@ -185,14 +185,14 @@ class Simulation:
             ops.fill(st.drho, 0.0)
             self._stress()
             pack_stress(st.rho, st.cs, st.dx0, st.sigma, st.art_stress, n, self.pack, kind, d)
-            forces(self.pack, self.grid.nbr, self.grid.nnb, n, vis.alpha, vis.beta, art_eps, art.n, st.dvdt,
+            forces(self.pack, self.grid.nbr, self.grid.nnb, n, vis.alpha, vis.beta, art_on, art.n, st.dvdt,
                    st.du, st.max_mu, kind, d, self._isotropic)
         else:
             # the stress depends on the state only: both passes in one neighbour loop (bit-identical)
             self._stress()
             pack_stress(st.rho, st.cs, st.dx0, st.sigma, st.art_stress, n, self.pack, kind, d)
             pair_rates(self.pack, self.grid.nbr, self.grid.nnb, n, corr, sph.xsph, st.rho_sum, st.drho,
-                       st.eps_dot, st.rot, st.divv, st.dxdt, vis.alpha, vis.beta, art_eps, art.n, st.dvdt, st.du,
+                       st.eps_dot, st.rot, st.divv, st.dxdt, vis.alpha, vis.beta, art_on, art.n, st.dvdt, st.du,
                        st.max_mu, kind, d, self._velocity_gradient, self._isotropic)
         stress_rate(st.S, st.eps_dot, st.rot, st.alpha_p, st.mat, self.mp, n, st.dS, d)
         for process in self.processes:

@@ -44,12 +44,12 @@ def _separate(sim: Simulation) -> dict[str, np.ndarray]:
     sph = sim.scenario.sph
     art = sph.artificial_stress
     pack_kinematics(st.x, st.v, st.m, st.rho, st.sml, n, sim.pack, d)
-    density_gradients(sim.pack, sim.grid.nbr, sim.grid.nnb, n, int(sph.tensorial_correction), sph.xsph,
+    density_gradients(sim.pack, sim.grid.nbr, sim.grid.nnb, n, bool(sph.tensorial_correction), sph.xsph,
                       st.rho_sum, st.drho, st.eps_dot, st.rot, st.divv, st.dxdt, k, d, sim._velocity_gradient)
     sim._stress()
     pack_stress(st.rho, st.cs, st.dx0, st.sigma, st.art_stress, n, sim.pack, k, d)
     forces(sim.pack, sim.grid.nbr, sim.grid.nnb, n, sph.viscosity.alpha, sph.viscosity.beta,
-           art.epsilon if art.enabled else 0.0, art.n, st.dvdt, st.du, st.max_mu, k, d, sim._isotropic)
+           bool(art.enabled and art.epsilon > 0.0), art.n, st.dvdt, st.du, st.max_mu, k, d, sim._isotropic)
     return {q: st.get(q).copy() for q in RATES}
 
 

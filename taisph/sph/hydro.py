@@ -123,7 +123,7 @@ def pack_stress(rho: ti.types.ndarray(), cs: ti.types.ndarray(), dx0: ti.types.n
 
 @ti.kernel
 def density_gradients(pk: ti.types.ndarray(), nbr: ti.types.ndarray(), nnb: ti.types.ndarray(), n: ti.i32,
-                      correction: ti.i32, xsph: float,
+                      correction: ti.template(), xsph: float,
                       rho_sum: ti.types.ndarray(), drho: ti.types.ndarray(), eps_dot: ti.types.ndarray(),
                       rot: ti.types.ndarray(), divv: ti.types.ndarray(), dxdt: ti.types.ndarray(),
                       kind: ti.template(), dim: ti.template(), gradient: ti.template()):
@@ -135,7 +135,7 @@ def density_gradients(pk: ti.types.ndarray(), nbr: ti.types.ndarray(), nnb: ti.t
     """
     for i in range(n):
         _pair_sums(i, pk, nbr, nnb, correction, xsph, rho_sum, drho, eps_dot, rot, divv, dxdt,
-                   0.0, 0.0, 0.0, 0.0, dxdt, divv, divv, kind, dim, gradient, True, True, False)
+                   0.0, 0.0, False, 0.0, dxdt, divv, divv, kind, dim, gradient, True, True, False)
 
 
 @ti.kernel
@@ -179,7 +179,7 @@ def stress_and_artificial_stress(rho: ti.types.ndarray(), u: ti.types.ndarray(),
 
 @ti.kernel
 def forces(pk: ti.types.ndarray(), nbr: ti.types.ndarray(), nnb: ti.types.ndarray(), n: ti.i32,
-           visc_alpha: float, visc_beta: float, art_eps: float, art_n: float,
+           visc_alpha: float, visc_beta: float, art_on: ti.template(), art_n: float,
            dvdt: ti.types.ndarray(), du: ti.types.ndarray(), max_mu: ti.types.ndarray(),
            kind: ti.template(), dim: ti.template(), isotropic: ti.template()):
     """Pass B: accelerations, specific-energy rates and the largest viscous μ_ij of each particle.
@@ -187,20 +187,22 @@ def forces(pk: ti.types.ndarray(), nbr: ti.types.ndarray(), nnb: ti.types.ndarra
     ``isotropic = True`` is the same pass for a run whose stress is a pressure everywhere (no material has
     strength, no artificial stress): σ_i/ρ_i² = s_i I with s_i = −p_i(1 − D_i [p_i < 0])/ρ_i², so the pair
     terms are (s_i + s_j − Π_ij) ∇_i W_ij and −s_i v_ij·∇_i W_ij.  It reads one number of each neighbour's
-    σ/ρ² instead of two d×d matrices; ``art_eps`` must then be 0.
+    σ/ρ² instead of two d×d matrices; ``art_on`` must then be False.  ``art_on`` (artificial stress with
+    ε > 0) and, in the passes that take it, ``correction`` are compile-time switches: a run without them
+    carries none of their code in the neighbour loop.
     """
     for i in range(n):
         _pair_sums(i, pk, nbr, nnb, 0, 0.0, du, du, dvdt, dvdt, du, dvdt,
-                   visc_alpha, visc_beta, art_eps, art_n, dvdt, du, max_mu, kind, dim, False, isotropic,
+                   visc_alpha, visc_beta, art_on, art_n, dvdt, du, max_mu, kind, dim, False, isotropic,
                    False, True)
 
 
 @ti.kernel
 def pair_rates(pk: ti.types.ndarray(), nbr: ti.types.ndarray(), nnb: ti.types.ndarray(), n: ti.i32,
-               correction: ti.i32, xsph: float,
+               correction: ti.template(), xsph: float,
                rho_sum: ti.types.ndarray(), drho: ti.types.ndarray(), eps_dot: ti.types.ndarray(),
                rot: ti.types.ndarray(), divv: ti.types.ndarray(), dxdt: ti.types.ndarray(),
-               visc_alpha: float, visc_beta: float, art_eps: float, art_n: float,
+               visc_alpha: float, visc_beta: float, art_on: ti.template(), art_n: float,
                dvdt: ti.types.ndarray(), du: ti.types.ndarray(), max_mu: ti.types.ndarray(),
                kind: ti.template(), dim: ti.template(), gradient: ti.template(), isotropic: ti.template()):
     """Passes A and B in one neighbour loop, for runs with the continuity density.
@@ -214,7 +216,7 @@ def pair_rates(pk: ti.types.ndarray(), nbr: ti.types.ndarray(), nnb: ti.types.nd
     """
     for i in range(n):
         _pair_sums(i, pk, nbr, nnb, correction, xsph, rho_sum, drho, eps_dot, rot, divv, dxdt,
-                   visc_alpha, visc_beta, art_eps, art_n, dvdt, du, max_mu, kind, dim, gradient, isotropic,
+                   visc_alpha, visc_beta, art_on, art_n, dvdt, du, max_mu, kind, dim, gradient, isotropic,
                    True, True)
 
 
@@ -234,16 +236,16 @@ def _viscosity(xij, r, hij, vij, ci, rhoi, j, pk: ti.template(), visc_alpha, vis
 
 
 @ti.func
-def _pair_sums(i, pk: ti.template(), nbr: ti.template(), nnb: ti.template(), correction, xsph,
+def _pair_sums(i, pk: ti.template(), nbr: ti.template(), nnb: ti.template(), correction: ti.template(), xsph,
                rho_sum: ti.template(), drho: ti.template(), eps_dot: ti.template(), rot: ti.template(),
-               divv: ti.template(), dxdt: ti.template(), visc_alpha, visc_beta, art_eps, art_n,
+               divv: ti.template(), dxdt: ti.template(), visc_alpha, visc_beta, art_on: ti.template(), art_n,
                dvdt: ti.template(), du: ti.template(), max_mu: ti.template(), kind: ti.template(),
                dim: ti.template(), gradient: ti.template(), isotropic: ti.template(), do_a: ti.template(),
                do_b: ti.template()):
     """The neighbour sums of particle i: those of pass A if ``do_a``, of pass B if ``do_b`` (compile time).
 
-    Pass B's ``isotropic`` form takes σ/ρ² = s I and no artificial stress.  The arrays of a pass that is not
-    done are not touched.
+    Pass B's ``isotropic`` form takes σ/ρ² = s I and no artificial stress (``art_on`` False).  The arrays of
+    a pass that is not done are not touched.
     """
     xi = _pvec(pk, i, ti.static(_o("x", dim)), dim)
     vi = _pvec(pk, i, ti.static(_o("v", dim)), dim)
@@ -288,7 +290,7 @@ def _pair_sums(i, pk: ti.template(), nbr: ti.template(), nnb: ti.template(), cor
             dvji = vj - vi
             if ti.static(gradient):
                 grad += vol * dvji.outer_product(gw)
-                if correction:
+                if ti.static(correction):
                     lmat += vol * (-xij).outer_product(gw)
             dr -= vol * dvji.dot(gw)
             rs += mj * w
@@ -302,7 +304,7 @@ def _pair_sums(i, pk: ti.template(), nbr: ti.template(), nnb: ti.template(), cor
                 de += mj * (0.5 * pi_ij - s_i) * vij.dot(gw)
             else:
                 a_pair = si + _pmat(pk, j, ti.static(_o("sig", dim)), dim)
-                if art_eps > 0.0:
+                if ti.static(art_on):
                     dxj = pk[j, ti.static(_o("dx0", dim))]
                     w_dp = wdpi   # W(Δp, h_ij) of the pair: particle i's own value when h and Δp agree
                     if dxj != dxi or pk[j, ti.static(_o("h", dim))] != hi:
@@ -322,7 +324,7 @@ def _pair_sums(i, pk: ti.template(), nbr: ti.template(), nnb: ti.template(), cor
                 de += mj * (-vij.dot(si @ gw) + 0.5 * pi_ij * vij.dot(gw))
     if ti.static(do_a):
         if ti.static(gradient):
-            if correction:
+            if ti.static(correction):
                 det = lmat.determinant()
                 if ti.abs(det) > 1e-6 * lmat.norm_sqr() ** (0.5 * dim) and nnb[i] > dim:
                     grad = grad @ lmat.inverse()
