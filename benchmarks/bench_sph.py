@@ -25,12 +25,15 @@ def _time_steps(sim, steps: int, warmup: int = 2) -> dict:
     for _ in range(warmup):
         sim.step()
     t0 = time.perf_counter()
+    c0 = time.process_time()
     rhs0 = sim.rhs_count
     for _ in range(steps):
         sim.step()
     wall = time.perf_counter() - t0
+    cpu = time.process_time() - c0   # all threads of the process: ≈ threads × wall on an idle machine
     return {"n_particles": sim.n, "steps": steps, "rhs_evaluations": sim.rhs_count - rhs0, "wall_s": wall,
-            "s_per_step": wall / steps, "particle_steps_per_s": sim.n * steps / wall}
+            "s_per_step": wall / steps, "particle_steps_per_s": sim.n * steps / wall, "cpu_s": cpu,
+            "cpu_s_per_step": cpu / steps}
 
 
 def rings(spacing: float, steps: int) -> dict:
@@ -74,7 +77,7 @@ def main() -> None:
         "benchmark": "taisph SPH step throughput", "runtime": rt.describe(), "backend": rt.backend,
         "threads": rt.threads, "machine": {"cpu_count": os.cpu_count(), "processor": platform.processor(),
                                            "python": platform.python_version()},
-        "date": time.strftime("%Y-%m-%d %H:%M:%S"),
+        "date": time.strftime("%Y-%m-%d %H:%M:%S"), "load_average_start": os.getloadavg(),
         "rings": rings(0.05, args.steps),
         "basalt_100k": basalt_sphere(100_000, args.steps),
         "scaling_3d": [],
@@ -89,6 +92,7 @@ def main() -> None:
             ns = np.array([p["n_particles"] for p in pts], dtype=float)
             ts = np.array([p["s_per_step"] for p in pts])
             result["scaling_exponent"] = float(np.polyfit(np.log(ns), np.log(ts), 1)[0])
+    result["load_average_end"] = os.getloadavg()
     text = json.dumps(result, indent=2)
     print(text)
     if args.out:

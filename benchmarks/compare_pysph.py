@@ -46,6 +46,7 @@ def main() -> None:
     from taisph import runtime
     from taisph.simulation import Simulation
 
+    load0 = os.getloadavg()
     rt = runtime.init("cpu", "f64", args.threads)
     sims = {f: Simulation.from_file(ROOT / "scenarios" / "rubber_rings.toml",
                                     overrides=["setup.spacing=0.05", f"sph.sml_factor={f}"]) for f in (1.3, 1.5)}
@@ -59,10 +60,11 @@ def main() -> None:
     for _ in range(args.rounds):
         for f, sim in sims.items():
             t0 = time.perf_counter()
+            c0 = time.process_time()
             for _ in range(args.steps):
                 sim.step()
             wall = time.perf_counter() - t0
-            rec = {"n_particles": sim.n, "steps": args.steps, "wall_s": wall,
+            rec = {"n_particles": sim.n, "steps": args.steps, "wall_s": wall, "cpu_s": time.process_time() - c0,
                    "particle_steps_per_s": sim.n * args.steps / wall,
                    "mean_neighbours": float(sim.grid.nnb.to_numpy().mean())}
             key = f"taisph_h{f}dx"
@@ -73,7 +75,8 @@ def main() -> None:
             if "pysph" not in best or rec["wall_s"] < best["pysph"]["wall_s"]:
                 best["pysph"] = rec
     out = {"runtime": rt.describe(), "threads": args.threads, "rounds": args.rounds, "best": best,
-           "date": time.strftime("%Y-%m-%d %H:%M:%S"), "load_average": os.getloadavg()}
+           "date": time.strftime("%Y-%m-%d %H:%M:%S"), "load_average_start": load0,
+           "load_average": os.getloadavg()}
     if "pysph" in best:
         for f in (1.3, 1.5):
             ours = best[f"taisph_h{f}dx"]["particle_steps_per_s"]

@@ -176,11 +176,12 @@ class Simulation:
         art = sph.artificial_stress
         art_on = bool(art.enabled and art.epsilon > 0.0)   # compile-time switches of the pair loops
         corr = bool(sph.tensorial_correction)
+        xsph_on = sph.xsph > 0.0
         pack_kinematics(st.x, st.v, st.m, st.rho, st.sml, n, self.pack, d)
         if sph.density == "summation":
             # pass B needs the summed density's EOS: two neighbour loops with the stress between them
             density_gradients(self.pack, self.grid.nbr, self.grid.nnb, n, corr, sph.xsph, st.rho_sum, st.drho,
-                              st.eps_dot, st.rot, st.divv, st.dxdt, kind, d, self._velocity_gradient)
+                              st.eps_dot, st.rot, st.divv, st.dxdt, kind, d, self._velocity_gradient, xsph_on)
             ops.copy(st.rho, st.rho_sum)
             ops.fill(st.drho, 0.0)
             self._stress()
@@ -191,9 +192,9 @@ class Simulation:
             # the stress depends on the state only: both passes in one neighbour loop (bit-identical)
             self._stress()
             pack_stress(st.rho, st.cs, st.dx0, st.sigma, st.art_stress, n, self.pack, kind, d)
-            pair_rates(self.pack, self.grid.nbr, self.grid.nnb, n, corr, sph.xsph, st.rho_sum, st.drho,
-                       st.eps_dot, st.rot, st.divv, st.dxdt, vis.alpha, vis.beta, art_on, art.n, st.dvdt, st.du,
-                       st.max_mu, kind, d, self._velocity_gradient, self._isotropic)
+            pair_rates(self.pack, self.grid.nbr, self.grid.nnb, n, corr, sph.xsph, st.rho_sum, st.drho, st.eps_dot,
+                       st.rot, st.divv, st.dxdt, vis.alpha, vis.beta, art_on, art.n, st.dvdt, st.du, st.max_mu, kind, d,
+                       self._velocity_gradient, self._isotropic, xsph_on)
         stress_rate(st.S, st.eps_dot, st.rot, st.alpha_p, st.mat, self.mp, n, st.dS, d)
         for process in self.processes:
             process.rate(self)

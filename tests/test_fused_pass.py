@@ -45,7 +45,8 @@ def _separate(sim: Simulation) -> dict[str, np.ndarray]:
     art = sph.artificial_stress
     pack_kinematics(st.x, st.v, st.m, st.rho, st.sml, n, sim.pack, d)
     density_gradients(sim.pack, sim.grid.nbr, sim.grid.nnb, n, bool(sph.tensorial_correction), sph.xsph,
-                      st.rho_sum, st.drho, st.eps_dot, st.rot, st.divv, st.dxdt, k, d, sim._velocity_gradient)
+                      st.rho_sum, st.drho, st.eps_dot, st.rot, st.divv, st.dxdt, k, d, sim._velocity_gradient,
+                      sph.xsph > 0.0)
     sim._stress()
     pack_stress(st.rho, st.cs, st.dx0, st.sigma, st.art_stress, n, sim.pack, k, d)
     forces(sim.pack, sim.grid.nbr, sim.grid.nnb, n, sph.viscosity.alpha, sph.viscosity.beta,

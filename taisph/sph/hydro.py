@@ -126,7 +126,7 @@ def density_gradients(pk: ti.types.ndarray(), nbr: ti.types.ndarray(), nnb: ti.t
                       correction: ti.template(), xsph: float,
                       rho_sum: ti.types.ndarray(), drho: ti.types.ndarray(), eps_dot: ti.types.ndarray(),
                       rot: ti.types.ndarray(), divv: ti.types.ndarray(), dxdt: ti.types.ndarray(),
-                      kind: ti.template(), dim: ti.template(), gradient: ti.template()):
+                      kind: ti.template(), dim: ti.template(), gradient: ti.template(), xsph_on: ti.template()):
     """Pass A: continuity, summation density, (corrected) velocity gradient, XSPH velocity.
 
     ``gradient = False`` leaves out the velocity-gradient tensor (and its correction): for runs in which
@@ -135,7 +135,7 @@ def density_gradients(pk: ti.types.ndarray(), nbr: ti.types.ndarray(), nnb: ti.t
     """
     for i in range(n):
         _pair_sums(i, pk, nbr, nnb, correction, xsph, rho_sum, drho, eps_dot, rot, divv, dxdt,
-                   0.0, 0.0, False, 0.0, dxdt, divv, divv, kind, dim, gradient, True, True, False)
+                   0.0, 0.0, False, 0.0, dxdt, divv, divv, kind, dim, gradient, True, True, False, xsph_on)
 
 
 @ti.kernel
@@ -194,7 +194,7 @@ def forces(pk: ti.types.ndarray(), nbr: ti.types.ndarray(), nnb: ti.types.ndarra
     for i in range(n):
         _pair_sums(i, pk, nbr, nnb, 0, 0.0, du, du, dvdt, dvdt, du, dvdt,
                    visc_alpha, visc_beta, art_on, art_n, dvdt, du, max_mu, kind, dim, False, isotropic,
-                   False, True)
+                   False, True, False)
 
 
 @ti.kernel
@@ -204,7 +204,8 @@ def pair_rates(pk: ti.types.ndarray(), nbr: ti.types.ndarray(), nnb: ti.types.nd
                rot: ti.types.ndarray(), divv: ti.types.ndarray(), dxdt: ti.types.ndarray(),
                visc_alpha: float, visc_beta: float, art_on: ti.template(), art_n: float,
                dvdt: ti.types.ndarray(), du: ti.types.ndarray(), max_mu: ti.types.ndarray(),
-               kind: ti.template(), dim: ti.template(), gradient: ti.template(), isotropic: ti.template()):
+               kind: ti.template(), dim: ti.template(), gradient: ti.template(), isotropic: ti.template(),
+               xsph_on: ti.template()):
     """Passes A and B in one neighbour loop, for runs with the continuity density.
 
     Pass B reads ρ_j, c_j and σ_j/ρ_j² of the state, which pass A does not change unless the density is a
@@ -217,7 +218,7 @@ def pair_rates(pk: ti.types.ndarray(), nbr: ti.types.ndarray(), nnb: ti.types.nd
     for i in range(n):
         _pair_sums(i, pk, nbr, nnb, correction, xsph, rho_sum, drho, eps_dot, rot, divv, dxdt,
                    visc_alpha, visc_beta, art_on, art_n, dvdt, du, max_mu, kind, dim, gradient, isotropic,
-                   True, True)
+                   True, True, xsph_on)
 
 
 @ti.func
@@ -241,11 +242,12 @@ def _pair_sums(i, pk: ti.template(), nbr: ti.template(), nnb: ti.template(), cor
                divv: ti.template(), dxdt: ti.template(), visc_alpha, visc_beta, art_on: ti.template(), art_n,
                dvdt: ti.template(), du: ti.template(), max_mu: ti.template(), kind: ti.template(),
                dim: ti.template(), gradient: ti.template(), isotropic: ti.template(), do_a: ti.template(),
-               do_b: ti.template()):
+               do_b: ti.template(), xsph_on: ti.template()):
     """The neighbour sums of particle i: those of pass A if ``do_a``, of pass B if ``do_b`` (compile time).
 
     Pass B's ``isotropic`` form takes σ/ρ² = s I and no artificial stress (``art_on`` False).  The arrays of
-    a pass that is not done are not touched.
+    a pass that is not done are not touched.  Without ``xsph_on`` (ε = 0) the XSPH sum is left out and
+    dx/dt = v, the same value as v + 0·Σ.
     """
     xi = _pvec(pk, i, ti.static(_o("x", dim)), dim)
     vi = _pvec(pk, i, ti.static(_o("v", dim)), dim)
@@ -294,7 +296,8 @@ def _pair_sums(i, pk: ti.template(), nbr: ti.template(), nnb: ti.template(), cor
                     lmat += vol * (-xij).outer_product(gw)
             dr -= vol * dvji.dot(gw)
             rs += mj * w
-            xs += (2.0 * mj / (rhoi + rhoj) * w) * dvji
+            if ti.static(xsph_on):
+                xs += (2.0 * mj / (rhoi + rhoj) * w) * dvji
         if ti.static(do_b):
             vij = vi - vj
             pi_ij, neg_mu = _viscosity(xij, r, hij, vij, ci, rhoi, j, pk, visc_alpha, visc_beta, dim)
@@ -337,7 +340,10 @@ def _pair_sums(i, pk: ti.template(), nbr: ti.template(), nnb: ti.template(), cor
             divv[i] = -dr
         drho[i] = rhoi * dr
         rho_sum[i] = rs
-        store_vector(dxdt, i, vi + xsph * xs, dim)
+        if ti.static(xsph_on):
+            store_vector(dxdt, i, vi + xsph * xs, dim)
+        else:
+            store_vector(dxdt, i, vi, dim)
     if ti.static(do_b):
         store_vector(dvdt, i, acc, dim)
         du[i] = de
