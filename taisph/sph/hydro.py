@@ -306,7 +306,9 @@ def _pair_sums(i, pk: ti.template(), nbr: ti.template(), nnb: ti.template(), cor
                 acc += (mj * (s_i + pk[j, ti.static(_o("sig", dim))] - pi_ij)) * gw
                 de += mj * (0.5 * pi_ij - s_i) * vij.dot(gw)
             else:
-                a_pair = si + _pmat(pk, j, ti.static(_o("sig", dim)), dim)
+                # σ_i/ρ_i² ∇W once: the momentum and the energy term share it
+                sig_gw = si @ gw
+                a_gw = sig_gw + _pmat(pk, j, ti.static(_o("sig", dim)), dim) @ gw
                 if ti.static(art_on):
                     dxj = pk[j, ti.static(_o("dx0", dim))]
                     w_dp = wdpi   # W(Δp, h_ij) of the pair: particle i's own value when h and Δp agree
@@ -320,11 +322,11 @@ def _pair_sums(i, pk: ti.template(), nbr: ti.template(), nnb: ti.template(), cor
                             fn = f2 * f2
                         else:
                             fn = ti.pow(f, art_n)
-                        q_pair = (ri + _pmat(pk, j, ti.static(_o("art", dim)), dim)) * fn
-                        de -= 0.5 * mj * vij.dot(q_pair @ gw)
-                        a_pair += q_pair
-                acc += mj * (a_pair @ gw - pi_ij * gw)
-                de += mj * (-vij.dot(si @ gw) + 0.5 * pi_ij * vij.dot(gw))
+                        q_gw = ((ri + _pmat(pk, j, ti.static(_o("art", dim)), dim)) @ gw) * fn
+                        de -= 0.5 * mj * vij.dot(q_gw)
+                        a_gw += q_gw
+                acc += mj * (a_gw - pi_ij * gw)
+                de += mj * (-vij.dot(sig_gw) + 0.5 * pi_ij * vij.dot(gw))
     if ti.static(do_a):
         if ti.static(gradient):
             if ti.static(correction):
