@@ -1,6 +1,7 @@
 r"""The SPH right-hand side for fluids and solids: density, velocity gradient, stress, forces, energy.
 
-Two neighbour passes per evaluation (see :mod:`taisph.sph.neighbors` for the lists):
+Two neighbour passes per evaluation, one loop when the density is integrated (see below; the lists are
+in :mod:`taisph.sph.neighbors`):
 
 **Pass A** (:func:`density_gradients`), for every particle i:
 
@@ -33,6 +34,16 @@ Two neighbour passes per evaluation (see :mod:`taisph.sph.neighbors` for the lis
   initial spacing of the pair; R_i from :func:`stress_and_artificial_stress`.
 
 Symmetrised smoothing length h_ij = (h_i + h_j)/2 everywhere; the kernel support is 2 h_ij.
+
+**One neighbour loop.**  With the continuity density (the default for solids) pass B reads only the state
+(ρ_j, c_j, σ_j of the current x, v, ρ, u, S), so :func:`pair_rates` runs both passes in one loop: each
+pair's x_ij, r_ij, W_ij and ∇_i W_ij are computed once per right-hand side instead of twice.  With the
+summation density the EOS needs the summed ρ first, and the two passes run one after the other.  The
+tensorial correction, the artificial stress and XSPH are compile-time switches of the loops (a run
+without them carries none of their code), and pass B's tensor form forms σ_i/ρ_i² ∇_i W_ij once for the
+momentum and the energy sums.  Every sum keeps its order over j; Taichi compiles with fast math, so a
+change of the loop body may move results at round-off (``tests/test_fused_pass.py`` bounds the fused loop
+against the two passes at 1e-13 of each rate's scale).
 """
 
 import taichi as ti

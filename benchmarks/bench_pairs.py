@@ -1,0 +1,73 @@
+"""The SPH neighbour loop alone: CPU time per call and per neighbour-list entry, fused pass or the two passes.
+
+    python benchmarks/bench_pairs.py [--n 1e5] [--reps 5] [--threads 1] [--separate]
+
+A 3D basalt sphere (tensorial correction, no artificial stress, no XSPH: the solid case of bench_sph.py) is
+built and stepped once; then the loop is called ``reps`` times on that state and the best process CPU time
+is printed (CPU time, because the machines are shared: wall time of a single thread is noisier).
+``--separate`` times pass A (density_gradients) + the stress + pass B (forces) instead of pair_rates.
+Used to measure each change of the pair loops (benchmarks/README.md).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import time
+
+import numpy as np
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--n", type=float, default=1e5)
+    ap.add_argument("--reps", type=int, default=5)
+    ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--separate", action="store_true")
+    args = ap.parse_args()
+
+    from taisph import runtime
+
+    runtime.init("cpu", "f64", args.threads)
+    from taisph.config import validate_scenario
+    from taisph.simulation import Simulation
+    from taisph.sph.hydro import density_gradients, forces, pack_kinematics, pack_stress, pair_rates
+
+    spacing = (4.0 / 3.0 * np.pi / args.n) ** (1.0 / 3.0)
+    data = {"simulation": {"name": "bench", "dim": 3, "end_time": 1.0}, "sph": {"tensorial_correction": True},
+            "bodies": [{"material": "basalt", "shape": {"type": "sphere", "radius": 1.0}, "spacing": spacing,
+                        "spin": [0.0, 0.0, 100.0]}]}
+    sim = Simulation(validate_scenario(data))
+    sim.step()
+    st, sph, n, k = sim.state, sim.scenario.sph, sim.n, sim.kernel_id
+    vis = sph.viscosity
+    g = sim.grid
+
+    def fused() -> None:
+        pair_rates(sim.pack, g.nbr, g.nnb, n, True, sph.xsph, st.rho_sum, st.drho, st.eps_dot, st.rot, st.divv,
+                   st.dxdt, vis.alpha, vis.beta, False, 4.0, st.dvdt, st.du, st.max_mu, k, 3, True, False, False)
+
+    def separate() -> None:
+        pack_kinematics(st.x, st.v, st.m, st.rho, st.sml, n, sim.pack, 3)
+        density_gradients(sim.pack, g.nbr, g.nnb, n, True, sph.xsph, st.rho_sum, st.drho, st.eps_dot, st.rot,
+                          st.divv, st.dxdt, k, 3, True, False)
+        sim._stress()
+        pack_stress(st.rho, st.cs, st.dx0, st.sigma, st.art_stress, n, sim.pack, k, 3)
+        forces(sim.pack, g.nbr, g.nnb, n, vis.alpha, vis.beta, False, 4.0, st.dvdt, st.du, st.max_mu, k, 3, False)
+
+    call = separate if args.separate else fused
+    call()
+    best = float("inf")
+    for _ in range(args.reps):
+        c0 = time.process_time()
+        call()
+        best = min(best, time.process_time() - c0)
+    entries = int(g.nnb.to_numpy()[:n].sum())
+    print(json.dumps({"loop": "separate passes" if args.separate else "pair_rates (fused)", "n_particles": n,
+                      "threads": args.threads, "list_entries": entries, "best_cpu_s": best,
+                      "cpu_ns_per_entry": best / entries * 1e9, "load_average": os.getloadavg()}, indent=2))
+
+
+if __name__ == "__main__":
+    main()
