@@ -255,6 +255,25 @@ def _median_time(fn, repeat: int, cpu: list | None = None) -> float:
     return float(np.median(ts))
 
 
+def tuning_particles(n: int, ics: str):
+    """The particles of ``gravity_tune.py`` / ``gravity_ab.py`` (as ``--peer``'s: Plummer or uniform ball,
+    equal masses, h = 1.2 mean spacings) and the exact accelerations of 500 random ones (cached in /tmp by
+    N and ICs): (x, m, h, target indices, exact accelerations of the targets)."""
+    rng = np.random.default_rng(1)
+    x = plummer_sphere(n, rng) if ics == "plummer" else uniform_sphere(n, rng)
+    m = np.full(n, 1.0 / n)
+    h = np.full(n, 1.2 * (4.0 * math.pi / 3.0 / n) ** (1.0 / 3.0))
+    idx = np.sort(rng.choice(n, size=min(500, n), replace=False)).astype(np.int32)
+    cache = f"/tmp/gravity_tune_ref_{ics}_{n}.npy"
+    if os.path.exists(cache):
+        a_ref = np.load(cache)
+    else:
+        a_ref, p_ref = np.zeros((len(idx), 3)), np.zeros(len(idx))
+        _direct_targets(x, m, h, n, idx, a_ref, p_ref)
+        np.save(cache, a_ref)
+    return x, m, h, idx, a_ref
+
+
 def _rms_rel(a, a_ref) -> float:
     return float(np.sqrt(np.mean(np.sum((a - a_ref) ** 2, axis=1) / np.sum(a_ref ** 2, axis=1))))
 

@@ -12,7 +12,6 @@ bucket, number of super-buckets.  Alternating the configs makes their ratio robu
 
 import contextlib
 import json
-import math
 import os
 import sys
 import time
@@ -31,18 +30,7 @@ with contextlib.redirect_stdout(sys.stderr):
 
 def main() -> None:
     n, ics, cfgs = int(float(sys.argv[1])), sys.argv[2], sys.argv[3:]
-    rng = np.random.default_rng(1)
-    xn = bg.plummer_sphere(n, rng) if ics == "plummer" else bg.uniform_sphere(n, rng)
-    m = np.full(n, 1.0 / n)
-    h = np.full(n, 1.2 * (4.0 * math.pi / 3.0 / n) ** (1.0 / 3.0))
-    idx = np.sort(rng.choice(n, size=min(500, n), replace=False)).astype(np.int32)
-    cache = f"/tmp/gravity_tune_ref_{ics}_{n}.npy"
-    if os.path.exists(cache):
-        a_ref = np.load(cache)
-    else:
-        a_ref, p_ref = np.zeros((len(idx), 3)), np.zeros(len(idx))
-        bg._direct_targets(xn, m, h, n, idx, a_ref, p_ref)
-        np.save(cache, a_ref)
+    xn, m, h, idx, a_ref = bg.tuning_particles(n, ics)
     runs = []
     for c in cfgs:
         v = [float(t) for t in c.split(",")]

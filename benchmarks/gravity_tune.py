@@ -10,7 +10,6 @@ is over 500 random particles against the exact sum (cached in /tmp by N and ICs)
 
 import contextlib
 import json
-import math
 import os
 import sys
 import time
@@ -29,18 +28,7 @@ with contextlib.redirect_stdout(sys.stderr):
 
 
 def run(n: int, ics: str, theta: float, gs: int, ls: int, quad: bool, rep: int) -> None:
-    rng = np.random.default_rng(1)
-    xn = bg.plummer_sphere(n, rng) if ics == "plummer" else bg.uniform_sphere(n, rng)
-    m = np.full(n, 1.0 / n)
-    h = np.full(n, 1.2 * (4.0 * math.pi / 3.0 / n) ** (1.0 / 3.0))
-    idx = np.sort(rng.choice(n, size=min(500, n), replace=False)).astype(np.int32)
-    cache = f"/tmp/gravity_tune_ref_{ics}_{n}.npy"
-    if os.path.exists(cache):
-        a_ref = np.load(cache)
-    else:
-        a_ref, p_ref = np.zeros((len(idx), 3)), np.zeros(len(idx))
-        bg._direct_targets(xn, m, h, n, idx, a_ref, p_ref)
-        np.save(cache, a_ref)
+    xn, m, h, idx, a_ref = bg.tuning_particles(n, ics)
     acc, pot = np.zeros((n, 3)), np.zeros(n)
     lr = float(os.environ.get("LR", LOCAL_RATIO))
     tg = TreeGravity(n, theta=theta, G=1.0, leaf_size=ls, group_size=gs, quadrupole=quad, local_ratio=lr)

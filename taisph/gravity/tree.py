@@ -371,6 +371,18 @@ ENERGY_BLOCK = 256
 
 
 @ti.func
+def _put_node(lst: ti.template(), e, cur, com, wnode: ti.template(), wmom: ti.template(), quad: ti.template()):
+    """Write node ``cur`` (com, mass and, with ``quad``, its second moment) as column ``e`` of a multipole or
+    local-expansion list (layout M_COLS)."""
+    for d in ti.static(range(3)):
+        lst[d, e] = com[d]
+    lst[3, e] = wnode[cur, W_MASS]
+    if ti.static(quad):
+        for q in ti.static(range(6)):
+            lst[4 + q, e] = wmom[cur, q]
+
+
+@ti.func
 def _flush(mbase, pbase, nm, npr, lo, hi, xs: ti.template(), hs: ti.template(), mlist: ti.template(),
            plist: ti.template(), pidx: ti.template(), eps2, mode: ti.template(), quad: ti.template(),
            asort: ti.template()):
@@ -830,13 +842,7 @@ def walk_kernel(n: ti.i32, nsb: ti.i32, nchunk: ti.i32, mcap: ti.i32, pcap: ti.i
                             sloc += _m2l(lbase, nl, scen[0], scen[1], scen[2], llist, eps2, quad)
                             nls += nl
                             nl = 0
-                        e = lbase + nl
-                        for d in ti.static(range(3)):
-                            llist[d, e] = com[d]
-                        llist[3, e] = wnode[cur, W_MASS]
-                        if ti.static(quad):
-                            for q in ti.static(range(6)):
-                                llist[4 + q, e] = wmom[cur, q]
+                        _put_node(llist, lbase + nl, cur, com, wnode, wmom, quad)
                         nl += 1
                 pending = cnt <= group_size or wnode[cur, W_RAD] <= r_pend
                 if not local and not pending:          # a multipole for every bucket of S: their walks decide
@@ -907,13 +913,7 @@ def walk_kernel(n: ti.i32, nsb: ti.i32, nchunk: ti.i32, mcap: ti.i32, pcap: ti.i
                                 n_loc += nl
                                 nlb += nl
                                 nl = 0
-                            e = lbase + nl
-                            for d in ti.static(range(3)):
-                                llist[d, e] = com[d]
-                            llist[3, e] = wnode[cur, W_MASS]
-                            if ti.static(quad):
-                                for q in ti.static(range(6)):
-                                    llist[4 + q, e] = wmom[cur, q]
+                            _put_node(llist, lbase + nl, cur, com, wnode, wmom, quad)
                             nl += 1
                             cur = nxt
                         elif accept:
@@ -921,13 +921,7 @@ def walk_kernel(n: ti.i32, nsb: ti.i32, nchunk: ti.i32, mcap: ti.i32, pcap: ti.i
                                 _flush(mbase, pbase, nm, 0, lo, hi, xs, hs, mlist, plist, pidx, eps2, mode, quad, asort)
                                 n_mult += nm * (hi - lo)
                                 nm = 0
-                            e = mbase + nm
-                            for d in ti.static(range(3)):
-                                mlist[d, e] = com[d]
-                            mlist[3, e] = wnode[cur, W_MASS]
-                            if ti.static(quad):
-                                for q in ti.static(range(6)):
-                                    mlist[4 + q, e] = wmom[cur, q]
+                            _put_node(mlist, mbase + nm, cur, com, wnode, wmom, quad)
                             nm += 1
                             cur = nxt
                         elif cnt <= leaf_size:
