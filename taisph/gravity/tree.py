@@ -371,6 +371,20 @@ ENERGY_BLOCK = 256
 
 
 @ti.func
+def _clear_of(lo, hi, sup, cur, wnode: ti.template(), mode: ti.template()):
+    """True when the box [lo, hi] and node ``cur``'s box, inflated by ``sup`` (plus the node's largest h with
+    kernel softening), do not overlap: no pair between them is within the softening support."""
+    s = sup
+    if ti.static(mode == KERNEL):
+        s += wnode[cur, W_HMAX]
+    apart = False
+    for d in ti.static(range(3)):
+        if lo[d] > wnode[cur, W_BOX + 3 + d] + s or hi[d] < wnode[cur, W_BOX + d] - s:
+            apart = True
+    return apart
+
+
+@ti.func
 def _put_node(lst: ti.template(), e, cur, com, wnode: ti.template(), wmom: ti.template(), quad: ti.template()):
     """Write node ``cur`` (com, mass and, with ``quad``, its second moment) as column ``e`` of a multipole or
     local-expansion list (layout M_COLS)."""
@@ -831,12 +845,7 @@ def walk_kernel(n: ti.i32, nsb: ti.i32, nchunk: ti.i32, mcap: ti.i32, pcap: ti.i
                     dc = com - scen
                     rr = wnode[cur, W_RAD] + r_s
                     if dc.dot(dc) * tl2 > rr * rr:
-                        sup = sup_s
-                        if ti.static(mode == KERNEL):
-                            sup += wnode[cur, W_HMAX]
-                        for d in ti.static(range(3)):
-                            if slo[d] > wnode[cur, W_BOX + 3 + d] + sup or shi[d] < wnode[cur, W_BOX + d] - sup:
-                                local = True
+                        local = _clear_of(slo, shi, sup_s, cur, wnode, mode)
                     if local:
                         if nl == lcap:
                             sloc += _m2l(lbase, nl, scen[0], scen[1], scen[2], llist, eps2, quad)
@@ -900,12 +909,7 @@ def walk_kernel(n: ti.i32, nsb: ti.i32, nchunk: ti.i32, mcap: ti.i32, pcap: ti.i
                             local = dc.dot(dc) * tl2 > rr * rr
                             gap = ti.max(blo - com, 0.0) + ti.max(com - bhi, 0.0)
                             if local or gap.dot(gap) > wnode[cur, W_ROPEN2]:
-                                sup = sup_b
-                                if ti.static(mode == KERNEL):
-                                    sup += wnode[cur, W_HMAX]
-                                for d in ti.static(range(3)):
-                                    if blo[d] > wnode[cur, W_BOX + 3 + d] + sup or bhi[d] < wnode[cur, W_BOX + d] - sup:
-                                        accept = True
+                                accept = _clear_of(blo, bhi, sup_b, cur, wnode, mode)
                             local = local and accept
                         if local:
                             if nl == lcap:
