@@ -202,7 +202,7 @@ def cmd_run(args) -> int:
     from taisph.config import load_scenario
     from taisph.run import Runner, plan_resume
 
-    console = Console(stderr=True)
+    console = Console(stderr=True, soft_wrap=True)   # status lines stay one line (never wrapped at 80 columns)
     max_particles = _max_particles(args.max_particles)
     if args.resume:
         for given, what in ((args.scenario, f"a scenario file ({args.scenario})"), (args.out, "--out"),

@@ -121,7 +121,7 @@ def cmd_evolve(args) -> int:
                 "arch": args.arch or "cpu",
                 "collisions_dir": str(args.collisions_dir) if args.collisions_dir else str(out / "collisions")}
         resume = False
-    console = Console(stderr=True)
+    console = Console(stderr=True, soft_wrap=True)   # one line per note, never wrapped
     t0 = time.perf_counter()
     engine, sph_task = None, None
     if "sph" in meta["models"] or args.scheduler:  # started first: a bad scheduler leaves no run directory
