@@ -133,7 +133,7 @@ class TreeGravity:
         self._sbb = ti.ndarray(ti.i32, shape=(cap + 1,))
         self._nsb = 0
         self._pend = None
-        self._nbuf = ti.ndarray(ti.i32, shape=(1,))
+        self._nbuf = ti.ndarray(ti.i32, shape=(2,))   # numbers of buckets and super-buckets
         self._nb = 0
         self._nchunk = 0
         self._mlist = None
@@ -227,19 +227,12 @@ class TreeGravity:
                               self._inv_theta(), self._wnode, self._wmom)
         tree.bucket_kernel(n, self.group_size, self._rng, self._parent, self._pre, self._bstart)
         self._nbuf.fill(0)
-        tree.compact_buckets_kernel(n, self._bstart, self._brow, self._bfirst, self._nbuf)
-        self._nb = int(self._nbuf.to_numpy()[0])
+        tree.compact_buckets_kernel(n, self._bstart, self._brow, self._bfirst, self._nbuf, 0)
         ssize = max(SUPER_SIZE, self.group_size)
         tree.bucket_kernel(n, ssize, self._rng, self._parent, self._pre, self._bstart)
-        self._nbuf.fill(0)
-        tree.compact_buckets_kernel(n, self._bstart, self._sbrow, self._sbfirst, self._nbuf)
-        self._nsb = int(self._nbuf.to_numpy()[0])
-        # buckets nest in super-buckets (both are nodes, count(bucket) <= count(super-bucket)): the buckets
-        # of super-bucket s are sbb[s] .. sbb[s+1]-1
-        bfirst = self._bfirst.to_numpy()[:self._nb]
-        sbfirst = self._sbfirst.to_numpy()[:self._nsb]
-        sbb = np.append(np.searchsorted(bfirst, sbfirst), self._nb).astype(np.int32)
-        self._sbb.from_numpy(np.concatenate((sbb, np.zeros(self.capacity + 1 - len(sbb), np.int32))))
+        tree.compact_buckets_kernel(n, self._bstart, self._sbrow, self._sbfirst, self._nbuf, 1)
+        tree.nest_buckets_kernel(self._nbuf, self._bfirst, self._sbfirst, self._sbb)
+        self._nb, self._nsb = (int(c) for c in self._nbuf.to_numpy())
         self._ensure_scratch(self._nsb)
         if self.rebuild_interval > 1 and n > 1:
             tree.copy_positions_kernel(n, self._xs, self._xref)

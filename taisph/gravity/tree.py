@@ -310,16 +310,33 @@ def bucket_kernel(n: ti.i32, leaf_size: ti.i32, rng: ti.types.ndarray(), parent:
 
 @ti.kernel
 def compact_buckets_kernel(n: ti.i32, bstart: ti.types.ndarray(), brow: ti.types.ndarray(),
-                           bfirst: ti.types.ndarray(), nb: ti.types.ndarray()):
+                           bfirst: ti.types.ndarray(), nb: ti.types.ndarray(), slot: ti.i32):
     """Compact list of the buckets in sorted order: brow[b] = DFS row, bfirst[b] = first sorted particle;
-    nb[0] = their number.  (A serial loop: the list is made once per build, O(n) and cheap.)"""
+    nb[slot] = their number.  (A serial loop: the list is made once per build, O(n) and cheap.)"""
     ti.loop_config(serialize=True)
     for k in range(n):
         if bstart[k] >= 0:
-            b = nb[0]
+            b = nb[slot]
             brow[b] = bstart[k]
             bfirst[b] = k
-            nb[0] = b + 1
+            nb[slot] = b + 1
+
+
+@ti.kernel
+def nest_buckets_kernel(nb: ti.types.ndarray(), bfirst: ti.types.ndarray(), sbfirst: ti.types.ndarray(),
+                        sbb: ti.types.ndarray()):
+    """Buckets nest in super-buckets (both are nodes of one tree, in sorted order): the buckets of super-bucket
+    s are sbb[s] .. sbb[s+1]-1, sbb[s] the first bucket with bfirst >= sbfirst[s]; nb = (buckets,
+    super-buckets).  One serial merge of the two sorted lists."""
+    ti.loop_config(serialize=True)
+    for _ in range(1):
+        n_b, n_sb = nb[0], nb[1]
+        b = 0
+        for s in range(n_sb):
+            while b < n_b and bfirst[b] < sbfirst[s]:
+                b += 1
+            sbb[s] = b
+        sbb[n_sb] = n_b
 
 
 @ti.kernel
