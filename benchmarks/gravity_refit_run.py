@@ -1,6 +1,6 @@
 """Refit against rebuild inside a self-gravitating run: the first STEPS steps of a scenario with
 TreeGravity(rebuild_interval=INTERVAL), the process CPU time of the tree updates (build or refit) and of
-the walks (the scenario schema has no gravity.rebuild_interval key: the solver factory is wrapped).
+the walks (the scenario's ``gravity.rebuild_interval`` set to INTERVAL).
 
     PYTHONPATH=. python benchmarks/gravity_refit_run.py INTERVAL STEPS [scenario.toml] [--set a.b=v ...]
 
@@ -24,14 +24,7 @@ def main() -> None:
     rest = sys.argv[3:]
     path = rest.pop(0) if rest and not rest[0].startswith("--") else "scenarios/wet_planetesimals.toml"
     overrides = [v for k, v in zip(rest[::2], rest[1::2], strict=False) if k == "--set"]
-    factory = simulation.gravity_solver
-
-    def solver(method, n, **kw):
-        if method == "tree":
-            kw["rebuild_interval"] = interval
-        return factory(method, n, **kw)
-
-    simulation.gravity_solver = solver
+    overrides.append(f"gravity.rebuild_interval={interval}")
     with contextlib.redirect_stdout(sys.stderr):
         sim = simulation.Simulation.from_file(path, overrides)
     g = sim.gravity
