@@ -113,6 +113,10 @@ class Simulation:
         self._isotropic = not any(m.has_strength for m in self.materials) and not cfg.sph.artificial_stress.enabled
         # pass A needs the velocity-gradient tensor for the stress rate, or for a corrected ∇·v
         self._velocity_gradient = any(m.has_strength for m in self.materials) or cfg.sph.tensorial_correction
+        # compile-time switches of the pair loops: artificial stress, tensorial correction, XSPH
+        art = cfg.sph.artificial_stress
+        self._pair_switches = (bool(art.enabled and art.epsilon > 0.0), bool(cfg.sph.tensorial_correction),
+                               cfg.sph.xsph > 0.0)
         self._have_rhs = False
         self.integrator = make_integrator(cfg.integrator.scheme)
         # the rate processes of this run, in the order their rates are evaluated (taisph.sph.process)
@@ -174,9 +178,7 @@ class Simulation:
             self.grid.build(st.x, st.sml, n)
         vis = sph.viscosity
         art = sph.artificial_stress
-        art_on = bool(art.enabled and art.epsilon > 0.0)   # compile-time switches of the pair loops
-        corr = bool(sph.tensorial_correction)
-        xsph_on = sph.xsph > 0.0
+        art_on, corr, xsph_on = self._pair_switches
         pack_kinematics(st.x, st.v, st.m, st.rho, st.sml, n, self.pack, d)
         if sph.density == "summation":
             # pass B needs the summed density's EOS: two neighbour loops with the stress between them
