@@ -83,7 +83,7 @@ from taisph.errors import ConfigError, ExtraMissingError
 from taisph.materials.tables import INSTALL_HINT, WOMA_PREFIX, WOMA_TABLES, cache_root, file_sha256, woma_data_dir
 from taisph.setup.bodies import BodyParticles, _axial, _num, _vector, rotation_matrix
 from taisph.setup.shapes import Sphere
-from taisph.setup.spheroids import POTENTIAL_VERSION, corrected_spin
+from taisph.setup.spheroids import POTENTIAL_VERSION, corrected_spin, polar_radii
 
 PLANET_KEYS = ("type", "layers", "mass", "radius", "surface_pressure", "surface_temperature", "spin_period",
                "particle_mass", "num_prof")
@@ -467,8 +467,8 @@ def spheroidal_place(sph: dict[str, np.ndarray], n: int, seed: int = 0, key: str
     mass = float(m_enc_outer[-1])
     m = mass / n
 
-    def z_of(r):   # polar semi-axis of the spheroid through equatorial radius r (density decreases outwards)
-        return np.interp(np.interp(r, R, rho), rho[::-1], Z[::-1])
+    def z_of(r):   # polar semi-axis of the spheroid through equatorial radius r: where ρ(Z) = ρ(r)
+        return polar_radii(np.interp(r, R, rho), Z, rho)
 
     z_shell, z_outer = z_of(r_shell), z_of(r_outer)
     counts = np.empty(r_shell.size, dtype=np.int64)
