@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import taichi as ti
 
-from taisph import launch
+from taisph import launch, taichi_frontend
 from taisph.errors import TaisphError
 
 ARCHS = ("cpu", "gpu", "cuda", "vulkan", "metal")
@@ -136,6 +136,7 @@ def init(arch: str = "cpu", precision: str = "f64", threads: int | None = None,
         kwargs["cpu_max_num_threads"] = int(threads)
     ti.init(**kwargs)
     launch.install()          # lean kernel launches (taisph.launch), bit-identical to Taichi's own
+    taichi_frontend.install()  # position strings formatted once (taisph.taichi_frontend), the same IR
     backend = str(ti.lang.impl.current_cfg().arch).split(".")[-1]
     _current = Runtime(arch=arch, backend=backend, precision=precision,
                        threads=threads or (os.cpu_count() if backend in ("x64", "arm64") else None))
