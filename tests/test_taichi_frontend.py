@@ -69,7 +69,8 @@ def test_same_string_for_every_node_of_every_taisph_kernel(chunk):
         tree = ast.parse(textwrap.dedent("\n".join(src)))
         contexts = [_Context(file, name, src, start), _Context(file, name, src, start + 7),
                     _Context(file + "x", name, src, start), _Context(file, name + "_", src, start),
-                    _Context(file, name, ["    " + s for s in src], start)]
+                    _Context(file, name, ["    " + s for s in src], start), _Context(file, name, src, start)]
+        contexts[-1].indent += 2     # the indentation alone (Taichi derives it from the first line)
         for node in ast.walk(tree):
             if not isinstance(node, (ast.stmt, ast.expr)):
                 continue
