@@ -1,10 +1,13 @@
 """SPH engine throughput: particle-steps per second of one full integrator step (neighbour search included).
 
-    python benchmarks/bench_sph.py [--arch cpu|gpu] [--threads N] [--max-n 1000000] [--steps 5] [--out FILE]
+    python benchmarks/bench_sph.py [--arch cpu|gpu] [--threads N] [--max-n 1000000] [--steps 5]
+        [--scheme rk2_adaptive|leapfrog] [--out FILE]
 
 Prints JSON: the 2D rubber rings at ~17,600 particles, a 3D basalt sphere at ~100,000 particles, and the
 time per step of the 3D sphere for N = 1e4 ... max-n (to show linear scaling).  Each case runs 2 warm-up
-steps (compilation) before the timed steps.  One "step" is one accepted RK2 step = 2 RHS evaluations.
+steps (compilation) before the timed steps.  One "step" is one accepted step of the integrator: with the
+default ``rk2_adaptive`` (Heun) 2 RHS evaluations, with ``--scheme leapfrog`` 1 (``rhs_evaluations`` in the
+output counts them); ``--scheme`` sets ``integrator.scheme`` of both cases.
 """
 
 from __future__ import annotations
@@ -36,14 +39,16 @@ def _time_steps(sim, steps: int, warmup: int = 2) -> dict:
             "cpu_s_per_step": cpu / steps}
 
 
-def rings(spacing: float, steps: int) -> dict:
+def rings(spacing: float, steps: int, scheme: str | None = None) -> dict:
     from taisph.simulation import Simulation
 
-    sim = Simulation.from_file(ROOT / "scenarios" / "rubber_rings.toml", overrides=[f"setup.spacing={spacing}"])
-    return {"case": "rubber_rings_2d", "spacing": spacing, **_time_steps(sim, steps)}
+    overrides = [f"setup.spacing={spacing}"] + ([f"integrator.scheme={scheme}"] if scheme else [])
+    sim = Simulation.from_file(ROOT / "scenarios" / "rubber_rings.toml", overrides=overrides)
+    return {"case": "rubber_rings_2d", "spacing": spacing, "scheme": sim.scenario.integrator.scheme,
+            **_time_steps(sim, steps)}
 
 
-def basalt_sphere(n_target: int, steps: int) -> dict:
+def basalt_sphere(n_target: int, steps: int, scheme: str | None = None) -> dict:
     from taisph.config import validate_scenario
     from taisph.simulation import Simulation
 
@@ -52,11 +57,13 @@ def basalt_sphere(n_target: int, steps: int) -> dict:
     data = {
         "simulation": {"name": "bench", "dim": 3, "end_time": 1.0},
         "sph": {"tensorial_correction": True},
+        **({"integrator": {"scheme": scheme}} if scheme else {}),
         "bodies": [{"material": "basalt", "shape": {"type": "sphere", "radius": radius}, "spacing": spacing,
                     "spin": [0.0, 0.0, 100.0]}],
     }
     sim = Simulation(validate_scenario(data))
-    return {"case": "basalt_sphere_3d", "spacing": spacing, **_time_steps(sim, steps)}
+    return {"case": "basalt_sphere_3d", "spacing": spacing, "scheme": sim.scenario.integrator.scheme,
+            **_time_steps(sim, steps)}
 
 
 def main() -> None:
@@ -67,6 +74,8 @@ def main() -> None:
     ap.add_argument("--max-n", type=float, default=1e6)
     ap.add_argument("--steps", type=int, default=5)
     ap.add_argument("--skip-scaling", action="store_true")
+    ap.add_argument("--scheme", choices=("rk2_adaptive", "leapfrog"), default=None,
+                    help="integrator.scheme of every case (default: each case's own, rk2_adaptive)")
     ap.add_argument("--out", type=Path)
     args = ap.parse_args()
 
@@ -78,15 +87,15 @@ def main() -> None:
         "threads": rt.threads, "machine": {"cpu_count": os.cpu_count(), "processor": platform.processor(),
                                            "python": platform.python_version()},
         "date": time.strftime("%Y-%m-%d %H:%M:%S"), "load_average_start": os.getloadavg(),
-        "rings": rings(0.05, args.steps),
-        "basalt_100k": basalt_sphere(100_000, args.steps),
+        "rings": rings(0.05, args.steps, args.scheme),
+        "basalt_100k": basalt_sphere(100_000, args.steps, args.scheme),
         "scaling_3d": [],
     }
     if not args.skip_scaling:
         for n in (1e4, 3e4, 1e5, 3e5, 1e6):
             if n > args.max_n:
                 break
-            result["scaling_3d"].append(basalt_sphere(int(n), max(2, args.steps // 2)))
+            result["scaling_3d"].append(basalt_sphere(int(n), max(2, args.steps // 2), args.scheme))
         pts = result["scaling_3d"]
         if len(pts) >= 2:
             ns = np.array([p["n_particles"] for p in pts], dtype=float)

@@ -98,7 +98,7 @@ def _bad_kernel():
     @ti.kernel
     def broken(a: ti.types.ndarray(), n: ti.i32):
         for i in range(n):
-            a[i] = a[i] + an_undefined_name_with_a_long_line_to_wrap_beyond_eighty_columns * 2.0 + a[i] * a[i]
+            a[i] = a[i] + an_undefined_name_with_a_long_line_to_wrap_beyond_eighty_columns * 2.0 + a[i] * a[i]  # noqa: F821 (the error under test)
 
     return broken
 
