@@ -3,6 +3,8 @@
 import numpy as np
 import pytest
 import taichi as ti
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from taisph.sph.neighbors import NeighbourGrid
 
@@ -58,3 +60,32 @@ def test_deterministic_order(rng: np.random.Generator) -> None:
     # cells hold their particles in ascending index order
     si = g1.sorted_index.to_numpy()
     assert sorted(si.tolist()) == list(range(2000))
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(seed=st.integers(0, 2**31 - 1), dim=st.sampled_from([2, 3]), skin=st.sampled_from([0.0, 0.1, 0.5]),
+       h_ratio=st.sampled_from([1.0, 3.0, 10.0]), lattice=st.booleans())
+def test_equals_brute_force_with_skin(seed: int, dim: int, skin: float, h_ratio: float, lattice: bool) -> None:
+    """With a Verlet skin every pair closer than (1 + skin)(h_i + h_j) is listed, no other: for smoothing
+    lengths spread over up to a factor 10 (cells far wider than most supports, so that whole adjacent
+    cells lie beyond a particle's reach and are skipped) and for particles on a lattice (on cell faces,
+    at exactly the lattice distance from each other)."""
+    rng = np.random.default_rng(seed)
+    n = {2: 400, 3: 700}[dim]
+    if lattice:
+        side = int(np.ceil(n ** (1.0 / dim)))
+        grid = np.stack(np.meshgrid(*[np.arange(side)] * dim, indexing="ij"), -1).reshape(-1, dim)
+        x = grid[:n].astype(float)
+        h = np.full(n, 0.5)
+        h[rng.integers(0, n, size=n // 10)] *= h_ratio
+    else:
+        x = rng.uniform(0.0, 1.0, size=(n, dim))
+        h = np.exp(rng.uniform(0.0, np.log(h_ratio), size=n)) * 0.5 * n ** (-1.0 / dim)
+    xt, ht = _ndarrays(x, h)
+    grid_ = NeighbourGrid(n, dim, skin=skin)
+    grid_.build(xt, ht, n)
+    got = grid_.neighbour_lists(n)
+    want = _brute(x, h * (1.0 + skin))
+    for i in range(n):
+        assert set(got[i]) == want[i], f"particle {i}"
+        assert list(got[i]) == sorted(got[i])

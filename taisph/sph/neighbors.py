@@ -37,6 +37,11 @@ def _offsets(dim: int) -> list[list[int]]:
     return out
 
 
+def _is_shift(off) -> bool:
+    """False for the own cell's offset (0, ..., 0)."""
+    return any(o != 0 for o in off)
+
+
 @ti.kernel
 def _bbox_hmax(x: ti.types.ndarray(), h: ti.types.ndarray(), n: ti.i32, out: ti.types.ndarray(),
                dim: ti.template()):
@@ -166,13 +171,19 @@ def _fill_neighbours(x: ti.types.ndarray(), h: ti.types.ndarray(), n: ti.i32, lo
                      start: ti.types.ndarray(), count: ti.types.ndarray(),
                      sorted_index: ti.types.ndarray(), xs: ti.types.ndarray(), hs: ti.types.ndarray(),
                      nbr: ti.types.ndarray(), nnb: ti.types.ndarray(),
-                     max_count: ti.types.ndarray(), reach: float, dim: ti.template()) -> ti.i32:
+                     max_count: ti.types.ndarray(), reach: float, hmax: float, dim: ti.template()) -> ti.i32:
     width = nbr.shape[1]
     most = 0
     for i in range(n):
         ci = _cell_coord(x, i, lo, inv_cell, dim)
         xi = ti.Vector([x[i, a] for a in ti.static(range(dim))])
         hi = h[i]
+        # where i sits in its cell (cell units) and the farthest any neighbour of i can be, (h_i + h_max)
+        # (1 + skin), in cell units squared, with a margin far above round-off (a cell is skipped only if
+        # all of it is beyond that: the list is the same as without the test)
+        frac = ti.Vector([(xi[a] - lo[a]) * inv_cell - ti.cast(ci[a], float) for a in ti.static(range(dim))])
+        lim = (hi + hmax) * reach * inv_cell
+        lim2 = lim * lim * (1.0 + 1e-9) + 1e-12
         k_out = 0
         for off in ti.static(_offsets(dim)):   # in cell-key order: j ascending once x is cell-sorted
             cj = ci + ti.Vector(off, dt=ti.i64)
@@ -181,6 +192,16 @@ def _fill_neighbours(x: ti.types.ndarray(), h: ti.types.ndarray(), n: ti.i32, lo
                 for a in ti.static(range(dim)):
                     if cj[a] < 0 or cj[a] >= dims[a]:
                         inside = False
+            if ti.static(_is_shift(off)):
+                # a neighbour cell is skipped when its nearest point is beyond the farthest neighbour
+                gap2 = 0.0
+                for a in ti.static(range(dim)):
+                    if ti.static(off[a] == 1):
+                        gap2 += (1.0 - frac[a]) * (1.0 - frac[a])
+                    elif ti.static(off[a] == -1):
+                        gap2 += frac[a] * frac[a]
+                if gap2 > lim2:
+                    inside = False
             if inside:
                 key = ti.cast(_key_of(cj, dims, use_hash, table_size, dim), ti.i32)
                 s0 = start[key]
@@ -317,7 +338,7 @@ class NeighbourGrid:
             most = _fill_neighbours(x, h, n, self._lo, self._dims, inv_cell, int(use_hash), size,
                                     self.start, self.count, self.sorted_index, self._xs, self._hs,
                                     self.nbr, self.nnb,
-                                    self._max_count, reach, dim)
+                                    self._max_count, reach, float(hmax), dim)
             if most <= self.width:
                 break
             self.width = int(most * 1.25) + 4
