@@ -13,7 +13,9 @@ Algorithm (all Taichi kernels, O(N), no O(N²) anywhere):
    deterministic;
 5. a fixed-width neighbour list (``nbr[i, k]``, ``nnb[i]``) holding every j ≠ i with
    |r_i − r_j| < 2 h_ij, h_ij = (h_i + h_j)/2, which is symmetric in i and j.  When a particle has more
-   neighbours than the list is wide, the list is widened and rebuilt.
+   neighbours than the list is wide, the list is widened and rebuilt.  An adjacent cell whose nearest
+   point is farther from r_i than (h_i + h_max)(1 + skin) is not visited (about a quarter of the cells
+   for equal h; the list is the same).
 
 The cell order of ``sorted_index`` is also the permutation the simulation uses to reorder particle
 arrays in memory for locality.
