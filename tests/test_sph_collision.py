@@ -160,13 +160,43 @@ def test_strength_rule_and_bad_settings():
     assert strength_on(2700 * 4 / 3 * math.pi * 1e4**3, 1e4, "basalt")          # 10 km rock: ~0.1 MPa
     assert not strength_on(2700 * 4 / 3 * math.pi * 1e6**3, 1e6, "basalt")      # 1000 km rock: ~1 GPa
     c = _collision(30.0)
-    for bad in ({"n_particles": 0}, {"relax": "maybe"}, {"strength": "maybe"}, {"spacing": 3.0}):
+    for bad in ({"n_particles": 0}, {"relax": "maybe"}, {"strength": "maybe"}, {"spacing": 3.0},
+                {"scheme": "euler"}, {"direct_gravity_max": 0}, {"direct_gravity_max": 2.5}):
         with pytest.raises(ConfigError):
             collision_scenario(c, bad)
     c["projectile"]["water_fraction"] = 0.9
     c["projectile"]["core_fraction"] = 0.2
     with pytest.raises(ConfigError, match="projectile.water_fraction"):
         collision_scenario(c, {})
+
+
+def _scheme_and_gravity(text: str, tmp_path) -> tuple[str, str]:
+    path = tmp_path / "g.toml"
+    path.write_text(text)
+    cfg = load_scenario(path)
+    return cfg.integrator.scheme, cfg.gravity.method
+
+
+def test_scheme_and_gravity_method_rules(tmp_path):
+    """scheme "auto": the leapfrog for strengthless bodies, rk2_adaptive with strength (or as asked);
+    direct gravity up to direct_gravity_max particles (the volume estimate), the tree above."""
+    c = _collision(30.0)
+    text, der = collision_scenario(c, {"n_particles": 1000})
+    assert not der["strength"] and der["scheme"] == "leapfrog"
+    assert _scheme_and_gravity(text, tmp_path) == ("leapfrog", "direct")
+    text, _ = collision_scenario(c, {"n_particles": 1000, "direct_gravity_max": 600})
+    assert _scheme_and_gravity(text, tmp_path) == ("leapfrog", "tree")
+    text, _ = collision_scenario(c, {"n_particles": 3000})
+    assert _scheme_and_gravity(text, tmp_path) == ("leapfrog", "tree")
+    text, _ = collision_scenario(c, {"n_particles": 1000, "scheme": "rk2_adaptive"})
+    assert _scheme_and_gravity(text, tmp_path) == ("rk2_adaptive", "direct")
+    small = _collision(30.0)
+    for key, r in (("target", 10e3), ("projectile", 5e3)):
+        small[key].update(mass=2700.0 * 4.0 / 3.0 * math.pi * r**3, water_fraction=0.0, core_fraction=0.0)
+    text, der = collision_scenario(small, {"n_particles": 1000})
+    assert der["strength"] and _scheme_and_gravity(text, tmp_path) == ("rk2_adaptive", "direct")
+    text, _ = collision_scenario(small, {"n_particles": 1000, "scheme": "leapfrog"})
+    assert _scheme_and_gravity(text, tmp_path)[0] == "leapfrog"
 
 
 def test_small_bodies_get_strength_and_flaws(tmp_path):

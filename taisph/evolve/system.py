@@ -45,6 +45,8 @@ class SPHSettings(BaseModel):
     relax: Literal["hydrostatic"] | bool | None = None
     max_steps: int | None = None
     linking_length: float | None = None
+    scheme: Literal["auto", "rk2_adaptive", "leapfrog"] | None = None
+    direct_gravity_max: int | None = None
 
     def as_dict(self) -> dict:
         return {k: v for k, v in self.model_dump().items() if v is not None}

@@ -24,11 +24,18 @@ Scenario generation (the rules; every number is written into the generated file'
   water is conserved to round-off and counted in every remnant, debris and hand-off as Σ m_i w_i.  Thicker
   water layers stay resolved (the existing 0.3 Δ shells of 10 %-water bodies at 150–400 particles do).
 * **Impact**: ``[impact]`` with the collision's ``v_imp`` and ``angle_deg`` at contact of the SPH spheres;
-  self-gravity on (direct summation up to 3000 particles — exact, and measured 13 % cheaper than the tree
-  at 1500 — Barnes–Hut with θ = 0.6 above), so the bodies start ``separation`` = one particle spacing apart on
-  the two-body orbit that reaches contact with that speed and angle (:func:`taisph.setup.impact.impact_geometry`;
-  a pair too slow to have been one spacing apart on that orbit, v_imp² < 2GM (1/(R_t + R_p) − 1/(R_t + R_p + Δ)),
-  starts at contact instead, with ``setup.allow_overlap``).
+  self-gravity on (exact direct summation up to ``direct_gravity_max`` = 1500 particles, Barnes–Hut with
+  θ = 0.6 above).  Per evaluation the tree is the cheaper above ~550 particles (one thread: 7.4 ms against
+  11.4 ms at 1000, 25 ms against 104 ms at 3000, RMS force error 7e-4 / 9e-4;
+  ``python benchmarks/bench_gravity.py --max-n 3000 --threads 1 --repeat 7``), but each collision runs in a
+  fresh process (:mod:`taisph.evolve.sph_task`) and the tree's walk kernel takes ~4 s to compile there
+  (front end and LLVM code generation; the offline cache does not keep machine code), which the ~4 ms it
+  saves per evaluation at 1000 particles does not win back in a collision's 300–1100 steps; at 1500 the
+  saving is ~10 ms per evaluation.  The bodies start ``separation`` = one particle
+  spacing apart on the two-body orbit that reaches contact with that speed and angle
+  (:func:`taisph.setup.impact.impact_geometry`; a pair too slow to have been one spacing apart on that
+  orbit, v_imp² < 2GM (1/(R_t + R_p) − 1/(R_t + R_p + Δ)), starts at contact instead, with
+  ``setup.allow_overlap``).
 * **Resolution**: ``n_particles`` (default 1000) in total, split by volume, so both bodies have the same
   cubic-lattice spacing Δ = ((V_t + V_p) / N)^(1/3); if that leaves the projectile fewer than
   ``min_projectile_particles`` (20) the spacing is refined to give it that many, up to a total of
@@ -48,6 +55,12 @@ Scenario generation (the rules; every number is written into the generated file'
   outcomes of 2–50 km bodies (Leinhardt & Stewart 2009).  Otherwise the bodies are strengthless
   (``has_strength = false``) with a tension cut-off p_min = −σ_t and a sound-speed floor √(A / 4ρ₀), as in
   ``scenarios/wet_planetesimals.toml``.  ``strength = true/false`` forces the choice.
+* **Time integration** (``scheme = "auto"``): the kick–drift–kick leapfrog (one right-hand side per step,
+  :mod:`taisph.integrate.leapfrog`) for strengthless bodies — shocked, viscous flow, for which it gives the
+  outcome of the default Heun scheme (``scenarios/wet_planetesimals.toml`` to every printed digit; the
+  collisions of ``tests/test_sph_collision.py`` measured in benchmarks/README.md) at half the right-hand
+  sides — and ``rk2_adaptive`` with strength, whose undamped elastic waves it suits better.
+  ``"rk2_adaptive"`` or ``"leapfrog"`` forces one.
 * **Relaxation** (``relax``, default ``"hydrostatic"``): ``false`` builds uniform lattices at zero pressure
   (the bodies then self-compress during the collision); ``"hydrostatic"`` places each body on its layered
   hydrostatic profile (``hydrostatic = true`` with its layers, :mod:`taisph.setup.profiles`: each layer's own
@@ -135,9 +148,11 @@ DEFAULTS = {
     "max_steps": 20000,
     "linking_length": 1.0,          # friends-of-friends b, units of h
     "min_particles": 10,            # aggregates with fewer particles are debris
-    "theta": 0.6,                   # Barnes-Hut opening angle (above DIRECT_GRAVITY_MAX particles)
+    "theta": 0.6,                   # Barnes-Hut opening angle (above direct_gravity_max particles)
+    "direct_gravity_max": 1500,     # direct summation up to this many particles (module docstring: why)
+    "scheme": "auto",               # integrator.scheme: "auto" (leapfrog if strengthless) | "rk2_adaptive" | "leapfrog"
 }
-DIRECT_GRAVITY_MAX = 3000   # direct summation up to this many particles: exact, and cheaper than the tree there
+SCHEMES = ("auto", "rk2_adaptive", "leapfrog")
 BODY_KEYS = ("mass", "radius", "water_fraction", "core_fraction", "x", "v")
 
 
@@ -148,7 +163,8 @@ def _settings(settings: dict | None) -> dict:
         if k not in DEFAULTS:
             raise ConfigError(None, f"settings.{k}", v, f"unknown key; known: {', '.join(DEFAULTS)}")
         s[k] = v
-    for k in ("n_particles", "min_projectile_particles", "max_steps", "min_particles", "relax_max_steps"):
+    for k in ("n_particles", "min_projectile_particles", "max_steps", "min_particles", "relax_max_steps",
+              "direct_gravity_max"):
         if isinstance(s[k], bool) or not isinstance(s[k], int) or s[k] < 1:
             raise ConfigError(None, f"settings.{k}", s[k], "must be an integer >= 1")
     for k in ("end_time_factor", "linking_length", "theta"):
@@ -156,6 +172,8 @@ def _settings(settings: dict | None) -> dict:
             raise ConfigError(None, f"settings.{k}", s[k], "must be a finite number > 0")
     if s["strength"] not in ("auto", True, False):
         raise ConfigError(None, "settings.strength", s["strength"], 'must be "auto", true or false')
+    if s["scheme"] not in SCHEMES:
+        raise ConfigError(None, "settings.scheme", s["scheme"], f"must be one of {', '.join(SCHEMES)}")
     if s["relax"] not in (False, True, "hydrostatic"):
         raise ConfigError(None, "settings.relax", s["relax"], 'must be false, "hydrostatic" or true')
     return s
@@ -277,6 +295,7 @@ def collision_scenario(collision: dict, settings: dict | None = None) -> tuple[s
     end_time = t_contact + s["end_time_factor"] * (t_cross + t_ff)
     outer = lay_t[-1][0]
     strength = strength_on(t["mass"], r_t, outer) if s["strength"] == "auto" else bool(s["strength"])
+    scheme = s["scheme"] if s["scheme"] != "auto" else ("rk2_adaptive" if strength else "leapfrog")
 
     materials = {}
     for m in sorted({m for m, _ in lay_t + lay_p}):
@@ -302,7 +321,8 @@ def collision_scenario(collision: dict, settings: dict | None = None) -> tuple[s
         "simulation": {"name": "collision", "dim": 3, "end_time": end_time, "output_interval": end_time / 10.0,
                        "max_steps": s["max_steps"]},
         "sph": {"kernel": "cubic_spline", "density": "continuity", "sml_factor": 1.3},
-        "gravity": {"enabled": True, "method": "direct" if n_est <= DIRECT_GRAVITY_MAX else "tree",
+        "integrator": {"scheme": scheme},
+        "gravity": {"enabled": True, "method": "direct" if n_est <= s["direct_gravity_max"] else "tree",
                     "theta": float(s["theta"]), "G": G_SI},
         "setup": {"spacing": spacing, "allow_overlap": separation == 0.0},
         "materials": materials,
@@ -314,7 +334,7 @@ def collision_scenario(collision: dict, settings: dict | None = None) -> tuple[s
         data["relax"] = {"per_body": True, "damping": RELAX_DAMPING_STRENGTH if strength else RELAX_DAMPING_FLUID,
                          "max_steps": int(s["relax_max_steps"])}
     derived = {"r_target": r_t, "r_projectile": r_p, "spacing": spacing, "separation": separation,
-               "t_cross": t_cross, "t_ff": t_ff, "end_time": end_time, "strength": strength,
+               "t_cross": t_cross, "t_ff": t_ff, "end_time": end_time, "strength": strength, "scheme": scheme,
                "central_pressure_target": central_pressure(t["mass"], r_t), "layers_target": lay_t,
                "layers_projectile": lay_p, "water_tracer": tracer, "settings": s}
     v_esc = math.sqrt(2.0 * G_SI * m_tot / contact)
@@ -333,6 +353,7 @@ def collision_scenario(collision: dict, settings: dict | None = None) -> tuple[s
         f"# strength: {'on' if strength else 'off'} (target central pressure {_fmt(derived['central_pressure_target'])}"
         f" Pa vs {STRENGTH_FACTOR:g} x tensile strength of {outer}, {_fmt(TENSILE_STRENGTH[outer])} Pa; "
         f"setting {s['strength']!r})",
+        f"# time integration: {scheme} (setting {s['scheme']!r})",
         "",
     ]
     return "\n".join(head) + tomli_w.dumps(data), derived
