@@ -6,42 +6,141 @@ import taichi as ti
 
 from taisph import runtime
 from taisph.gravity._common import as_output, check_common, prepare_inputs
-from taisph.gravity.softening import KERNEL, pair
+from taisph.gravity.softening import KERNEL
+
+_X, _Y, _Z, _M, _HS = 0, 1, 2, 3, 4      # rows of the (5, capacity) structure-of-arrays scratch
+TILE = 32                                # j tile: the spline pass runs only on tiles holding a pair inside 2 h_ij
+
+
+@ti.func
+def _spline_inside(q, inv_h, inv_q):
+    """(phi'/r, phi) of the cubic-spline softening for 0 <= q < 2, both branches evaluated, one selected.
+
+    The same law and the same expressions as :func:`taisph.gravity.softening.cubic_spline_softening`
+    (Hernquist & Katz 1989, eq. A1-A2), written branch-free so that the pair loop vectorises.
+    """
+    near = q < 1.0
+    # phi'/r h^3 = c0 + c2 q^2 + c3 q^3 + c1 q - cm / q^3,  phi h = d0 + q^2 (d2 + q (d3 + q (d4 + q d5))) + dm / q
+    c0 = ti.select(near, 4.0 / 3.0, 8.0 / 3.0)
+    c1 = ti.select(near, 0.0, -3.0)
+    c2 = ti.select(near, -1.2, 1.2)
+    c3 = ti.select(near, 0.5, -1.0 / 6.0)
+    cm = ti.select(near, 0.0, 1.0 / 15.0)
+    d0 = ti.select(near, -1.4, -1.6)
+    d2 = ti.select(near, 2.0 / 3.0, 4.0 / 3.0)
+    d3 = ti.select(near, 0.0, -1.0)
+    d4 = ti.select(near, -0.3, 0.3)
+    d5 = ti.select(near, 0.1, -1.0 / 30.0)
+    inv_q3 = inv_q * inv_q * inv_q
+    f = (c0 + q * (c1 + q * (c2 + q * c3)) - cm * inv_q3) * (inv_h * inv_h * inv_h)
+    p = (d0 + q * q * (d2 + q * (d3 + q * (d4 + q * d5))) + cm * inv_q) * inv_h
+    return f, p
 
 
 @ti.kernel
 def _direct_kernel(x: ti.types.ndarray(), m: ti.types.ndarray(), h: ti.types.ndarray(), n: ti.i32,
-                   G: float, eps2: float, mode: ti.template(),
+                   G: float, eps2: float, mode: ti.template(), s: ti.types.ndarray(),
                    acc: ti.types.ndarray(), pot: ti.types.ndarray(), energy: ti.types.ndarray()):
-    """g_i = -G sum_{j != i} m_j phi'(r_ij)/r_ij (x_i - x_j),  pot_i = G sum_{j != i} m_j phi(r_ij)."""
-    for i in range(n):
-        xi = ti.Vector([x[i, 0], x[i, 1], x[i, 2]])
-        hi = 0.0
+    """g_i = -G sum_{j != i} m_j phi'(r_ij)/r_ij (x_i - x_j),  pot_i = G sum_{j != i} m_j phi(r_ij).
+
+    Three loops in one launch: copy x, m and h into the contiguous rows of the scratch ``s`` (structure of
+    arrays); the pair sum, parallel over i, its inner loop over all j free of branches (the self term and
+    the law's cases are selects) so that LLVM vectorises it; W = 1/2 sum_i m_i pot_i in a serial loop (the
+    same sum for any thread count).
+
+    Kernel softening, per pair: one square root and one division give both 1/r and 1/h_ij,
+    u = 1/(r (h_i + h_j)), 1/r = (h_i + h_j) u, 1/h_ij = 2 r u (r and h_i + h_j replaced by 1 where they
+    are 0, a case whose value the selects discard), q = r/h_ij, 1/q = h_ij/r.  Inside r < 2 h_ij (i.e.
+    r^2 < (h_i + h_j)^2) the spline, beyond it 1/r^3 and -1/r; a pair at r = 0 outside (h_i + h_j = 0)
+    contributes nothing, as in :func:`taisph.gravity.softening.cubic_spline_softening`.
+    """
+    for j in range(n):
+        s[_X, j] = x[j, 0]
+        s[_Y, j] = x[j, 1]
+        s[_Z, j] = x[j, 2]
+        s[_M, j] = m[j]
         if ti.static(mode == KERNEL):
-            hi = h[i]
-        a = ti.Vector([0.0, 0.0, 0.0])
+            s[_HS, j] = h[j]
+    for i in range(n):
+        xi = s[_X, i]
+        yi = s[_Y, i]
+        zi = s[_Z, i]
+        ax = 0.0
+        ay = 0.0
+        az = 0.0
         phi = 0.0
-        for j in range(n):
-            if j != i:
-                dx = xi - ti.Vector([x[j, 0], x[j, 1], x[j, 2]])
-                hj = 0.0
-                if ti.static(mode == KERNEL):
-                    hj = h[j]
-                f, p = pair(dx.dot(dx), hi, hj, eps2, mode)
-                a -= m[j] * f * dx
-                phi += m[j] * p
-        for d in ti.static(range(3)):
-            acc[i, d] = G * a[d]
+        if ti.static(mode == KERNEL):
+            hi = s[_HS, i]
+            for t in range((n + TILE - 1) // TILE):
+                j0 = t * TILE
+                j1 = ti.min(j0 + TILE, n)
+                near = 0
+                for j in range(j0, j1):        # Newtonian pairs (beyond 2 h_ij); the others counted
+                    dx = xi - s[_X, j]
+                    dy = yi - s[_Y, j]
+                    dz = zi - s[_Z, j]
+                    r2 = dx * dx + dy * dy + dz * dz
+                    hsum = hi + s[_HS, j]
+                    far = r2 >= hsum * hsum
+                    use = far and r2 > 0.0
+                    inv_r = 1.0 / ti.sqrt(ti.select(use, r2, 1.0))
+                    w = ti.select(use, s[_M, j], 0.0)
+                    wf = w * inv_r * inv_r * inv_r
+                    ax -= wf * dx
+                    ay -= wf * dy
+                    az -= wf * dz
+                    phi -= w * inv_r
+                    near += ti.select(far or j == i, 0, 1)
+                if near > 0:
+                    for j in range(j0, j1):    # the spline pairs of this tile (r < 2 h_ij, j != i)
+                        dx = xi - s[_X, j]
+                        dy = yi - s[_Y, j]
+                        dz = zi - s[_Z, j]
+                        r2 = dx * dx + dy * dy + dz * dz
+                        hsum = hi + s[_HS, j]
+                        use = r2 < hsum * hsum and j != i
+                        r = ti.sqrt(r2)
+                        rs = ti.select(r2 > 0.0, r, 1.0)
+                        hs = ti.select(use, hsum, 1.0)
+                        u = 1.0 / (rs * hs)
+                        inv_h = 2.0 * rs * u
+                        fk, pk = _spline_inside(r * inv_h, inv_h, 0.5 * hs * hs * u)
+                        w = ti.select(use, s[_M, j], 0.0)
+                        wf = w * fk
+                        ax -= wf * dx
+                        ay -= wf * dy
+                        az -= wf * dz
+                        phi += w * pk
+        else:
+            for j in range(n):
+                dx = xi - s[_X, j]
+                dy = yi - s[_Y, j]
+                dz = zi - s[_Z, j]
+                s2 = dx * dx + dy * dy + dz * dz + eps2
+                use = s2 > 0.0 and j != i
+                inv_s = 1.0 / ti.sqrt(ti.select(use, s2, 1.0))
+                w = ti.select(use, s[_M, j], 0.0)
+                wf = w * inv_s * inv_s * inv_s
+                ax -= wf * dx
+                ay -= wf * dy
+                az -= wf * dz
+                phi -= w * inv_s
+        acc[i, 0] = G * ax
+        acc[i, 1] = G * ay
+        acc[i, 2] = G * az
         pot[i] = G * phi
-        ti.atomic_add(energy[0], 0.5 * m[i] * G * phi)
+    ti.loop_config(serialize=True)
+    for i in range(n):
+        energy[0] += 0.5 * s[_M, i] * pot[i]
 
 
 class DirectGravity:
-    """Softened self-gravity by direct summation over all pairs (3-D), O(N^2), one parallel kernel.
+    """Softened self-gravity by direct summation over all pairs (3-D), O(N^2), one kernel launch.
 
     ``softening="kernel"``: cubic-spline softening inside r < 2 h_ij, h_ij = (h_i + h_j)/2, Newtonian
     beyond; ``softening="plummer"``: Plummer length ``eps`` (``h`` is then ignored and may be None).
-    The self term j = i is left out of force and potential.
+    The self term j = i is left out of force and potential.  Results are bit-identical for any thread
+    count (each i is summed by one thread in j order; the energy by a serial loop).
     """
 
     def __init__(self, capacity: int, G: float = 6.674e-11, softening: str = "kernel",
@@ -51,7 +150,9 @@ class DirectGravity:
         self.G = float(G)
         self.softening = softening
         self.eps = float(eps)
-        self._energy = ti.ndarray(runtime.current().real, shape=(1,))
+        real = runtime.current().real
+        self._energy = ti.ndarray(real, shape=(1,))
+        self._soa = ti.ndarray(real, shape=(5, self.capacity))
         self._last_energy = 0.0
 
     def compute(self, x, m, h, acc, pot, n: int | None = None) -> None:
@@ -61,7 +162,7 @@ class DirectGravity:
         pot = as_output(pot, "pot", n)
         self._energy.fill(0.0)
         if n > 0:
-            _direct_kernel(x, m, h, n, self.G, self.eps ** 2, self.mode, acc, pot, self._energy)
+            _direct_kernel(x, m, h, n, self.G, self.eps ** 2, self.mode, self._soa, acc, pot, self._energy)
         self._last_energy = None
 
     def potential_energy(self) -> float:
