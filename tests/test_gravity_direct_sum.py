@@ -70,9 +70,15 @@ def _solve(g, x, m, h, n=None):
 
 @pytest.mark.parametrize("n", [1, 2, 7, direct_mod.TILE, direct_mod.TILE + 1, 397])
 @pytest.mark.parametrize("soft,eps", [("kernel", 0.0), ("plummer", 0.3), ("plummer", 0.0)])
-def test_equals_numpy_sum(rng, n, soft, eps):
+@pytest.mark.parametrize("order", ["random", "sorted"])
+def test_equals_numpy_sum(rng, n, soft, eps, order):
+    """Random order: most j tiles span the clumps; sorted along x: compact tiles, most of them far from
+    a given particle (the Newtonian tile loop) and some of them straddling 2 h_ij (the spline loop)."""
     x, m, h = _clumpy_set(rng, max(n, 50))
     x, m, h = x[:n], m[:n], h[:n]
+    if order == "sorted":
+        k = np.argsort(x[:, 0] + 1e-3 * x[:, 1], kind="stable")
+        x, m, h = x[k], m[k], h[k]
     if soft == "plummer" and eps == 0.0:
         x = x + 1e-9 * np.arange(n)[:, None]      # eps = 0: keep the pairs apart (r = 0 then gives nothing)
     G = 6.674e-11

@@ -8,7 +8,8 @@ from taisph import runtime
 from taisph.gravity._common import as_output, check_common, prepare_inputs
 from taisph.gravity.softening import KERNEL
 
-_X, _Y, _Z, _M, _HS = 0, 1, 2, 3, 4      # rows of the (5, capacity) structure-of-arrays scratch
+_X, _Y, _Z, _M, _HS = 0, 1, 2, 3, 4      # rows of the (12, capacity) structure-of-arrays scratch
+_BOX = 5                                 # rows 5-11, column t: tile t's box centre, half-size, largest h
 TILE = 32                                # j tile: the spline pass runs only on tiles holding a pair inside 2 h_ij
 
 
@@ -37,22 +38,44 @@ def _spline_inside(q, inv_h, inv_q):
     return f, p
 
 
+@ti.func
+def _spline_or_newton(r2, hsum):
+    """(phi'/r, phi) of one pair with kernel softening, h_i + h_j = hsum, branch-free.
+
+    One square root and one division give both 1/r and 1/h_ij: u = 1/(r hsum), 1/r = hsum u,
+    1/h_ij = 2 r u, q = r/h_ij, 1/q = h_ij/r (r and hsum replaced by 1 where they are 0, cases whose
+    value the selects discard).  Inside r^2 < hsum^2 (r < 2 h_ij) the spline, beyond it 1/r^3 and -1/r;
+    a pair at r = 0 outside (hsum = 0) gives (0, 0), as :func:`~taisph.gravity.softening.cubic_spline_softening`.
+    """
+    r = ti.sqrt(r2)
+    rs = ti.select(r2 > 0.0, r, 1.0)
+    hs = ti.select(hsum > 0.0, hsum, 1.0)
+    u = 1.0 / (rs * hs)
+    inv_r = hs * u
+    inv_h = 2.0 * rs * u
+    fk, pk = _spline_inside(r * inv_h, inv_h, 0.5 * hs * inv_r)
+    far = r2 >= hsum * hsum
+    newton = far and r2 > 0.0
+    f = ti.select(far, ti.select(newton, inv_r * inv_r * inv_r, 0.0), fk)
+    p = ti.select(far, ti.select(newton, -inv_r, 0.0), pk)
+    return f, p
+
+
 @ti.kernel
 def _direct_kernel(x: ti.types.ndarray(), m: ti.types.ndarray(), h: ti.types.ndarray(), n: ti.i32,
                    G: float, eps2: float, mode: ti.template(), s: ti.types.ndarray(),
                    acc: ti.types.ndarray(), pot: ti.types.ndarray(), energy: ti.types.ndarray()):
     """g_i = -G sum_{j != i} m_j phi'(r_ij)/r_ij (x_i - x_j),  pot_i = G sum_{j != i} m_j phi(r_ij).
 
-    Three loops in one launch: copy x, m and h into the contiguous rows of the scratch ``s`` (structure of
-    arrays); the pair sum, parallel over i, its inner loop over all j free of branches (the self term and
-    the law's cases are selects) so that LLVM vectorises it; W = 1/2 sum_i m_i pot_i in a serial loop (the
-    same sum for any thread count).
-
-    Kernel softening, per pair: one square root and one division give both 1/r and 1/h_ij,
-    u = 1/(r (h_i + h_j)), 1/r = (h_i + h_j) u, 1/h_ij = 2 r u (r and h_i + h_j replaced by 1 where they
-    are 0, a case whose value the selects discard), q = r/h_ij, 1/q = h_ij/r.  Inside r < 2 h_ij (i.e.
-    r^2 < (h_i + h_j)^2) the spline, beyond it 1/r^3 and -1/r; a pair at r = 0 outside (h_i + h_j = 0)
-    contributes nothing, as in :func:`taisph.gravity.softening.cubic_spline_softening`.
+    Four loops in one launch.  (1) x, m and h are copied into contiguous rows of the scratch ``s``
+    (structure of arrays).  (2) Kernel softening: the bounding box and the largest h of each tile of
+    ``TILE`` consecutive particles.  (3) The pair sum, parallel over i, tile by tile: a tile whose box is
+    at least h_i + h_max (times 1 + 1e-12) away from x_i holds only Newtonian pairs and is summed by the
+    short Newtonian loop, any other tile by the loop that selects spline or Newton per pair
+    (:func:`_spline_or_newton`); both inner loops are free of branches (the self term and the law's
+    cases are selects) so that LLVM vectorises them, and both give a pair the same value up to round-off.
+    (4) W = 1/2 sum_i m_i pot_i in a serial loop.  Each i is summed by one thread in a fixed order:
+    the same bits for any thread count.
     """
     for j in range(n):
         s[_X, j] = x[j, 0]
@@ -61,6 +84,21 @@ def _direct_kernel(x: ti.types.ndarray(), m: ti.types.ndarray(), h: ti.types.nda
         s[_M, j] = m[j]
         if ti.static(mode == KERNEL):
             s[_HS, j] = h[j]
+    ntile = (n + TILE - 1) // TILE
+    if ti.static(mode == KERNEL):
+        for t in range(ntile):
+            lo = ti.Vector([s[_X, t * TILE], s[_Y, t * TILE], s[_Z, t * TILE]])
+            hi = lo
+            hmax = 0.0
+            for j in range(t * TILE, ti.min(t * TILE + TILE, n)):
+                xj = ti.Vector([s[_X, j], s[_Y, j], s[_Z, j]])
+                lo = ti.min(lo, xj)
+                hi = ti.max(hi, xj)
+                hmax = ti.max(hmax, s[_HS, j])
+            for d in ti.static(range(3)):
+                s[_BOX + d, t] = 0.5 * (lo[d] + hi[d])
+                s[_BOX + 3 + d, t] = 0.5 * (hi[d] - lo[d])
+            s[_BOX + 6, t] = hmax
     for i in range(n):
         xi = s[_X, i]
         yi = s[_Y, i]
@@ -71,46 +109,39 @@ def _direct_kernel(x: ti.types.ndarray(), m: ti.types.ndarray(), h: ti.types.nda
         phi = 0.0
         if ti.static(mode == KERNEL):
             hi = s[_HS, i]
-            for t in range((n + TILE - 1) // TILE):
+            for t in range(ntile):
                 j0 = t * TILE
                 j1 = ti.min(j0 + TILE, n)
-                near = 0
-                for j in range(j0, j1):        # Newtonian pairs (beyond 2 h_ij); the others counted
-                    dx = xi - s[_X, j]
-                    dy = yi - s[_Y, j]
-                    dz = zi - s[_Z, j]
-                    r2 = dx * dx + dy * dy + dz * dz
-                    hsum = hi + s[_HS, j]
-                    far = r2 >= hsum * hsum
-                    use = far and r2 > 0.0
-                    inv_r = 1.0 / ti.sqrt(ti.select(use, r2, 1.0))
-                    w = ti.select(use, s[_M, j], 0.0)
-                    wf = w * inv_r * inv_r * inv_r
-                    ax -= wf * dx
-                    ay -= wf * dy
-                    az -= wf * dz
-                    phi -= w * inv_r
-                    near += ti.select(far or j == i, 0, 1)
-                if near > 0:
-                    for j in range(j0, j1):    # the spline pairs of this tile (r < 2 h_ij, j != i)
+                bx = ti.max(ti.abs(xi - s[_BOX, t]) - s[_BOX + 3, t], 0.0)
+                by = ti.max(ti.abs(yi - s[_BOX + 1, t]) - s[_BOX + 4, t], 0.0)
+                bz = ti.max(ti.abs(zi - s[_BOX + 2, t]) - s[_BOX + 5, t], 0.0)
+                reach = hi + s[_BOX + 6, t]
+                if bx * bx + by * by + bz * bz >= reach * reach * (1.0 + 1e-12):
+                    for j in range(j0, j1):        # all pairs beyond 2 h_ij: Newton
                         dx = xi - s[_X, j]
                         dy = yi - s[_Y, j]
                         dz = zi - s[_Z, j]
                         r2 = dx * dx + dy * dy + dz * dz
-                        hsum = hi + s[_HS, j]
-                        use = r2 < hsum * hsum and j != i
-                        r = ti.sqrt(r2)
-                        rs = ti.select(r2 > 0.0, r, 1.0)
-                        hs = ti.select(use, hsum, 1.0)
-                        u = 1.0 / (rs * hs)
-                        inv_h = 2.0 * rs * u
-                        fk, pk = _spline_inside(r * inv_h, inv_h, 0.5 * hs * hs * u)
+                        use = r2 > 0.0
+                        inv_r = 1.0 / ti.sqrt(ti.select(use, r2, 1.0))
                         w = ti.select(use, s[_M, j], 0.0)
-                        wf = w * fk
+                        wf = w * inv_r * inv_r * inv_r
                         ax -= wf * dx
                         ay -= wf * dy
                         az -= wf * dz
-                        phi += w * pk
+                        phi -= w * inv_r
+                else:
+                    for j in range(j0, j1):        # spline or Newton per pair
+                        dx = xi - s[_X, j]
+                        dy = yi - s[_Y, j]
+                        dz = zi - s[_Z, j]
+                        f, p = _spline_or_newton(dx * dx + dy * dy + dz * dz, hi + s[_HS, j])
+                        w = ti.select(j != i, s[_M, j], 0.0)
+                        wf = w * f
+                        ax -= wf * dx
+                        ay -= wf * dy
+                        az -= wf * dz
+                        phi += w * p
         else:
             for j in range(n):
                 dx = xi - s[_X, j]
@@ -152,7 +183,7 @@ class DirectGravity:
         self.eps = float(eps)
         real = runtime.current().real
         self._energy = ti.ndarray(real, shape=(1,))
-        self._soa = ti.ndarray(real, shape=(5, self.capacity))
+        self._soa = ti.ndarray(real, shape=(12, self.capacity))
         self._last_energy = 0.0
 
     def compute(self, x, m, h, acc, pot, n: int | None = None) -> None:
