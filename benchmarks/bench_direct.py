@@ -16,7 +16,9 @@ largest |acc| and |pot|, and TreeGravity (theta = 0.6, as the collision loop abo
 repeated calls on the same particles, i.e. refits as in a run) ms per call.  The compile time of each
 direct kernel (first call minus a warm call, in a child process with the offline cache off) is
 measured once.  ``uptime`` is recorded:
-the machine may be shared.  One JSON object to stdout and to ``--out``.
+the machine may be shared.  ``tree_crossover_N``: the N where the tree's time equals the direct
+kernel's (log-log interpolation; null outside the measured range).  One JSON object to stdout and to
+``--out``.
 """
 
 import argparse
@@ -96,6 +98,17 @@ def _compile_s(path: str, soft: str) -> float:
     return float(res.stdout.strip().splitlines()[-1])
 
 
+def _crossover(rows: list, case: str, direct_key: str) -> float | None:
+    """N where the tree's time equals the direct kernel's, log-log interpolated between measured N."""
+    rs = [r for r in rows if r["case"] == case and "tree_ms" in r]
+    for a, b in zip(rs[:-1], rs[1:], strict=True):
+        ra, rb = math.log(a[direct_key] / a["tree_ms"]), math.log(b[direct_key] / b["tree_ms"])
+        if ra <= 0.0 < rb:
+            f = -ra / (rb - ra)
+            return math.exp(math.log(a["N"]) + f * (math.log(b["N"]) - math.log(a["N"])))
+    return None
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--old-ref", default="43e604c", help="git ref of the older direct.py (default: %(default)s)")
@@ -146,6 +159,8 @@ def main(argv=None) -> int:
                 row["tree_over_new"] = best["tree"] / best["new"]
             out["rows"].append(row)
             print(json.dumps(row), file=sys.stderr, flush=True)
+    out["tree_crossover_N"] = {f"{case}_{k}": _crossover(out["rows"], case, f"{k}_ms")
+                               for case in ("kernel_random", "kernel_cells") for k in ("old", "new")}
     out["uptime_after"] = subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip()
     text = json.dumps(out, indent=1)
     print(text)

@@ -1,4 +1,9 @@
-"""Direct O(N^2) summation of softened Newtonian gravity: the reference for the tree and for small N."""
+"""Direct O(N^2) summation of softened Newtonian gravity: the reference for the tree and for small N.
+
+One kernel launch per call, written for the LLVM loop vectoriser of Taichi's CPU backend: positions, masses
+and h copied into a structure-of-arrays scratch, inner pair loops free of branches, j in tiles of ``TILE``
+whose bounding boxes let most tiles skip the spline (measured by ``benchmarks/bench_direct.py``).
+"""
 
 
 import numpy as np
@@ -10,18 +15,21 @@ from taisph.gravity.softening import KERNEL
 
 _X, _Y, _Z, _M, _HS = 0, 1, 2, 3, 4      # rows of the (12, capacity) structure-of-arrays scratch
 _BOX = 5                                 # rows 5-11, column t: tile t's box centre, half-size, largest h
-TILE = 32                                # j tile: the spline pass runs only on tiles holding a pair inside 2 h_ij
+TILE = 32                                # j tile: only tiles that may hold a pair inside 2 h_ij take the spline loop
 
 
 @ti.func
 def _spline_inside(q, inv_h, inv_q):
-    """(phi'/r, phi) of the cubic-spline softening for 0 <= q < 2, both branches evaluated, one selected.
+    """(phi'/r, phi) of the cubic-spline softening for 0 <= q < 2 (q = r/h), branch-free.
 
-    The same law and the same expressions as :func:`taisph.gravity.softening.cubic_spline_softening`
-    (Hernquist & Katz 1989, eq. A1-A2), written branch-free so that the pair loop vectorises.
+    The law of :func:`taisph.gravity.softening.cubic_spline_softening` (Hernquist & Katz 1989, eq. A1-A2;
+    support 2h): the coefficients of the branch (q < 1 or 1 <= q < 2) are selected, then one polynomial
+    is evaluated in Horner form, so that the pair loop has no branch and vectorises::
+
+        phi'/r h^3 = c0 + q (c1 + q (c2 + q c3)) - cm / q^3
+        phi h      = d0 + q^2 (d2 + q (d3 + q (d4 + q d5))) + cm / q
     """
     near = q < 1.0
-    # phi'/r h^3 = c0 + c2 q^2 + c3 q^3 + c1 q - cm / q^3,  phi h = d0 + q^2 (d2 + q (d3 + q (d4 + q d5))) + dm / q
     c0 = ti.select(near, 4.0 / 3.0, 8.0 / 3.0)
     c1 = ti.select(near, 0.0, -3.0)
     c2 = ti.select(near, -1.2, 1.2)
