@@ -1,0 +1,101 @@
+"""Collisions as the loop runs them: ``resolve_sph`` in a fresh child process, per collision its outcome and cost.
+
+    python benchmarks/bench_loop_collision.py [--settings '{"scheme": "rk2_adaptive"}'] [--threads 1]
+        [--cases ceres45_1.3,embryo40_1.3] [--out FILE]
+
+Four collisions of the kinds ``taisph evolve`` meets (1000 particles each, the loop's defaults): a
+Ceres-mass target (10 % water, 25 % iron) and a 3e20 kg projectile (30 % water) at 45° / 1.3 v_esc and
+30° / 2 v_esc, an equal-composition pair head-on at 3 v_esc, and a 3.7e23 + 1.85e23 kg embryo pair (30 %
+iron, 10 % and 1e-5 water) at 40° / 1.3 v_esc.  Each runs through
+:func:`taisph.evolve.sph_task.resolve_sph_in_process` (its own Python process: start-up, set-up and
+compilation included, as in the loop) into a fresh folder; the JSON gives per case the regime, the largest
+and second remnant and the debris as fractions of the pair's mass, the water in the largest remnant as a
+fraction of all water, the energy error, the steps and the child's wall time and SPH time.  To compare with
+another version, run the same command with ``PYTHONPATH`` pointing at a checkout of it (the child inherits
+it): ``git archive REV | tar -x -C /tmp/old && PYTHONPATH=/tmp/old python benchmarks/bench_loop_collision.py``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import shutil
+import tempfile
+import time
+
+import numpy as np
+
+from taisph.evolve.sph_task import resolve_sph_in_process
+from taisph.parallel.sph_collision import G_SI
+
+ROT = np.array([[0.0, -0.6, 0.8], [0.0, 0.8, 0.6], [-1.0, 0.0, 0.0]])   # some heliocentric orientation
+# name: (M_t, M_p, R_t, R_p (N-body radii), water_t, water_p, core_t, core_p, angle (deg), v / v_esc)
+CASES = {
+    "ceres45_1.3": (9.5e20, 3.0e20, 500e3, 350e3, 0.1, 0.3, 0.25, 0.0, 45.0, 1.3),
+    "ceres30_2.0": (9.5e20, 3.0e20, 500e3, 350e3, 0.1, 0.3, 0.25, 0.0, 30.0, 2.0),
+    "ceres0_3.0": (9.5e20, 4.75e20, 500e3, 400e3, 0.3, 0.3, 0.1, 0.1, 0.0, 3.0),
+    "embryo40_1.3": (3.7e23, 1.85e23, 2.9e6, 2.3e6, 0.1, 1e-5, 0.3, 0.3, 40.0, 1.3),
+}
+
+
+def collision(name: str) -> dict:
+    """The collision dict the loop hands to ``resolve_sph``: contact at R_t + R_p, heliocentric axes ROT."""
+    mt, mp, rt, rp, wt, wp, ct, cp, angle, v_rel = CASES[name]
+    v_esc = math.sqrt(2.0 * G_SI * (mt + mp) / (rt + rp))
+    th = math.radians(angle)
+    d = ROT @ ((rt + rp) * np.array([math.cos(th), math.sin(th), 0.0]))
+    u = ROT @ np.array([-v_rel * v_esc, 0.0, 0.0])
+    m = mt + mp
+    x0, v0 = np.array([1.5e11, 2.0e10, 1.0e9]), np.array([-3.0e3, 2.9e4, 1.0e2])
+
+    def body(label, mass, r, wf, cf, x, v):
+        return {"name": label, "mass": mass, "radius": r, "water_fraction": wf, "core_fraction": cf,
+                "x": list(x0 + x), "v": list(v0 + v)}
+
+    return {"id": name, "time_yr": 1.0, "v_imp": v_rel * v_esc, "angle_deg": angle, "v_esc": v_esc,
+            "target": body("T", mt, rt, wt, ct, -(mp / m) * d, -(mp / m) * u),
+            "projectile": body("P", mp, rp, wp, cp, (mt / m) * d, (mt / m) * u)}
+
+
+def run_case(name: str, settings: dict, threads: int) -> dict:
+    mt, mp, *_ = CASES[name]
+    wt, wp = CASES[name][4], CASES[name][5]
+    folder = tempfile.mkdtemp(prefix=f"taisph-loop-{name}-")
+    try:
+        t0 = time.perf_counter()
+        out = resolve_sph_in_process(collision(name), folder, settings, "cpu", threads)
+        wall = time.perf_counter() - t0
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
+    mass, water = mt + mp, mt * wt + mp * wp
+    rem = out["remnants"]
+    return {"regime": out["regime"], "child_wall_s": wall, "sph_wall_s": out["sph_wall_s"], "steps": out["steps"],
+            "particles": out["particles"], "largest": rem[0]["mass"] / mass if rem else 0.0,
+            "second": rem[1]["mass"] / mass if len(rem) > 1 else 0.0,
+            "water_in_largest": rem[0]["water_mass"] / water if rem else 0.0, "debris": out["debris_mass"] / mass,
+            "remnants": len(rem), "energy_error": out["energy_error"]}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--settings", default="{}", help="resolve_sph settings as JSON (default: its defaults)")
+    ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--cases", default=",".join(CASES))
+    ap.add_argument("--out", default=None)
+    args = ap.parse_args()
+    settings = json.loads(args.settings)
+    result = {"settings": settings, "threads": args.threads, "load_average_start": os.getloadavg(), "cases": {}}
+    for name in args.cases.split(","):
+        result["cases"][name] = run_case(name, settings, args.threads)
+    result["load_average_end"] = os.getloadavg()
+    text = json.dumps(result, indent=1)
+    print(text)
+    if args.out:
+        with open(args.out, "w") as fh:
+            fh.write(text + "\n")
+
+
+if __name__ == "__main__":
+    main()
