@@ -123,6 +123,32 @@ def test_depth_first_rows_and_skip_pointers(rng):
     assert np.all(np.diff(pre[n - 1:]) > 0)       # leaves come in sorted (Morton) order
 
 
+def _serial_preorder(child: np.ndarray, n: int) -> list:
+    order, stack = [], [0]
+    while stack:
+        v = stack.pop()
+        order.append(v)
+        if v < n - 1:
+            stack += [child[v, 1], child[v, 0]]
+    return order
+
+
+@pytest.mark.parametrize("n,dup", [(1, 0), (2, 0), (3, 0), (64, 64), (300, 120)])
+def test_depth_first_rows_tiny_trees_and_equal_keys(rng, n, dup):
+    """The top-down pre-order (tree.preorder_kernel) on trees of one to three particles and on trees whose
+    particles share one position (equal Morton keys, split by index): rows equal a serial traversal's."""
+    x = rng.normal(size=(n, 3))
+    x[:dup] = x[0]
+    tg = TreeGravity(n, G=1.0)
+    tg.build(x, np.full(n, 1.0 / n), np.full(n, 0.1))
+    t = tg.tree_arrays()
+    pre, skip = t["pre"], t["skip"]
+    assert np.array_equal(pre[_serial_preorder(t["child"], n)], np.arange(2 * n - 1))
+    count = np.ones(2 * n - 1, dtype=int)
+    count[:n - 1] = t["range"][:, 1] - t["range"][:, 0] + 1
+    assert np.array_equal(skip[pre], pre + 2 * count - 1)
+
+
 @pytest.mark.parametrize("leaf_size", [1, 8])
 def test_leaf_membership(rng, leaf_size):
     x, m, h = _random_set(rng, 2000)

@@ -226,8 +226,9 @@ class TreeGravity:
         tree.gather_kernel(keys, values, x, m, h, n, self.mode, self._code, self._perm, self._xs,
                            self._ms, self._hs)
         tree.karras_kernel(self._code, n, self._child, self._rng, self._parent, self._counter, self._plen)
-        tree.order_kernel(n, self._child, self._rng, self._parent, self._xs, self._ms, self._hs, self._pre,
-                          self._skip, self._lo_row, self._wnode, self._wmom)
+        tree.preorder_kernel(n, self._child, self._rng, self._pre, self._bstart)     # bstart: scratch here
+        tree.order_kernel(n, self._rng, self._xs, self._ms, self._hs, self._pre, self._skip, self._lo_row,
+                          self._wnode, self._wmom)
         if n > 1:
             tree.refit_kernel(n, self._child, self._parent, self._counter, self._plen, self._bb, self._pre,
                               self._inv_theta(), self._wnode, self._wmom)

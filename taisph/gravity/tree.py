@@ -133,25 +133,46 @@ def karras_kernel(code: ti.types.ndarray(), n: ti.i32, child: ti.types.ndarray()
 
 
 @ti.kernel
-def order_kernel(n: ti.i32, child: ti.types.ndarray(), rng: ti.types.ndarray(), parent: ti.types.ndarray(),
-                 xs: ti.types.ndarray(), ms: ti.types.ndarray(), hs: ti.types.ndarray(),
-                 pre: ti.types.ndarray(), skip: ti.types.ndarray(), lo_row: ti.types.ndarray(),
-                 wnode: ti.types.ndarray(), wmom: ti.types.ndarray()):
-    """DFS pre-order row of every node, pre = 2 lo - (right turns from the root) + depth; leaf rows filled.
+def preorder_kernel(n: ti.i32, child: ti.types.ndarray(), rng: ti.types.ndarray(), pre: ti.types.ndarray(),
+                    queue: ti.types.ndarray()):
+    """DFS pre-order row of every node, top-down: pre[root] = 0 and, for an internal node v with children l, r,
+    pre[l] = pre[v] + 1 and pre[r] = pre[v] + 2 count(l) (the left subtree holds 2 count(l) - 1 nodes).
 
-    (The nodes before v in pre-order are its depth ancestors and, for every right turn on its path, the
-    whole left-sibling subtree; together those subtrees hold the lo leaves left of v: 2 lo - turns nodes.)
+    One serial pass over the internal nodes in breadth-first order (``queue``: n - 1 entries of scratch),
+    O(n); it replaced a parallel climb from every node to the root, O(n depth), which took a third of the
+    build (1e5 particles: 22 of 64 ms on one thread).
     """
+    ti.loop_config(serialize=True)
+    for _ in range(1):
+        pre[0] = 0
+        if n > 1:
+            queue[0] = 0
+            head = 0
+            tail = 1
+            while head < tail:
+                v = queue[head]
+                head += 1
+                left = child[v, 0]
+                right = child[v, 1]
+                cl = 1
+                if left < n - 1:
+                    cl = rng[left, 1] - rng[left, 0] + 1
+                    queue[tail] = left
+                    tail += 1
+                if right < n - 1:
+                    queue[tail] = right
+                    tail += 1
+                pre[left] = pre[v] + 1
+                pre[right] = pre[v] + 2 * cl
+
+
+@ti.kernel
+def order_kernel(n: ti.i32, rng: ti.types.ndarray(), xs: ti.types.ndarray(), ms: ti.types.ndarray(),
+                 hs: ti.types.ndarray(), pre: ti.types.ndarray(), skip: ti.types.ndarray(),
+                 lo_row: ti.types.ndarray(), wnode: ti.types.ndarray(), wmom: ti.types.ndarray()):
+    """From the pre-order rows (:func:`preorder_kernel`): skip pointer and first particle of every row, and the
+    leaf rows' node data."""
     for v in range(2 * n - 1):
-        depth = 0
-        turns = 0
-        c = v
-        while c != 0:
-            p = parent[c]
-            if child[p, 1] == c:
-                turns += 1
-            depth += 1
-            c = p
         lo = 0
         hi = 0
         if v >= n - 1:
@@ -160,8 +181,7 @@ def order_kernel(n: ti.i32, child: ti.types.ndarray(), rng: ti.types.ndarray(), 
         else:
             lo = rng[v, 0]
             hi = rng[v, 1]
-        row = 2 * lo - turns + depth
-        pre[v] = row
+        row = pre[v]
         skip[row] = row + 2 * (hi - lo + 1) - 1
         lo_row[row] = lo
         if v >= n - 1:
