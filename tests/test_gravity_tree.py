@@ -311,3 +311,17 @@ def test_bad_arguments():
         tg.compute(x[:4], np.ones(4), None, np.zeros((4, 3)), np.zeros(4))
     with pytest.raises(TaisphError):                   # an output of the wrong dtype
         tg.compute(x[:4], np.ones(4), np.ones(4), np.zeros((4, 3), dtype=np.float32), np.zeros(4))
+
+
+@pytest.mark.parametrize("n,dup", [(1, 0), (2, 0), (300, 120), (2000, 0)])
+def test_climb_preorder_equals_top_down_preorder(rng, n, dup):
+    """The GPU's parallel pre-order (tree.climb_preorder_kernel) gives the rows of the CPU's top-down pass."""
+    from taisph.gravity import tree
+
+    x = rng.normal(size=(n, 3))
+    x[:dup] = x[0]
+    tg = TreeGravity(n, G=1.0)
+    tg.build(x, np.full(n, 1.0 / n), np.full(n, 0.1))
+    pre = tg.tree_arrays()["pre"]
+    tree.climb_preorder_kernel(n, tg._child, tg._parent, tg._rng, tg._pre)
+    assert np.array_equal(tg._pre.to_numpy()[:2 * n - 1], pre)

@@ -226,7 +226,10 @@ class TreeGravity:
         tree.gather_kernel(keys, values, x, m, h, n, self.mode, self._code, self._perm, self._xs,
                            self._ms, self._hs)
         tree.karras_kernel(self._code, n, self._child, self._rng, self._parent, self._counter, self._plen)
-        tree.preorder_kernel(n, self._child, self._rng, self._pre, self._bstart)     # bstart: scratch here
+        if tree._is_cuda():
+            tree.climb_preorder_kernel(n, self._child, self._parent, self._rng, self._pre)
+        else:
+            tree.preorder_kernel(n, self._child, self._rng, self._pre, self._bstart)     # bstart: scratch here
         tree.order_kernel(n, self._rng, self._xs, self._ms, self._hs, self._pre, self._skip, self._lo_row,
                           self._wnode, self._wmom)
         if n > 1:

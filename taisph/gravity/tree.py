@@ -139,8 +139,8 @@ def preorder_kernel(n: ti.i32, child: ti.types.ndarray(), rng: ti.types.ndarray(
     pre[l] = pre[v] + 1 and pre[r] = pre[v] + 2 count(l) (the left subtree holds 2 count(l) - 1 nodes).
 
     One serial pass over the internal nodes in breadth-first order (``queue``: n - 1 entries of scratch),
-    O(n); it replaced a parallel climb from every node to the root, O(n depth), which took a third of the
-    build (1e5 particles: 22 of 64 ms on one thread).
+    O(n); on the CPU it replaced the parallel climb from every node to the root (:func:`climb_preorder_kernel`,
+    O(n depth), a third of the build: 22 of 64 ms at 1e5 on one thread), which the GPU keeps.
     """
     ti.loop_config(serialize=True)
     for _ in range(1):
@@ -164,6 +164,29 @@ def preorder_kernel(n: ti.i32, child: ti.types.ndarray(), rng: ti.types.ndarray(
                     tail += 1
                 pre[left] = pre[v] + 1
                 pre[right] = pre[v] + 2 * cl
+
+
+@ti.kernel
+def climb_preorder_kernel(n: ti.i32, child: ti.types.ndarray(), parent: ti.types.ndarray(),
+                          rng: ti.types.ndarray(), pre: ti.types.ndarray()):
+    """The same rows as :func:`preorder_kernel`, every node in parallel: pre = 2 lo - (right turns from the
+    root) + depth (the nodes before v in pre-order are its depth ancestors and, for every right turn on its
+    path, the whole left-sibling subtree; together those subtrees hold the lo leaves left of v: 2 lo - turns
+    nodes).  O(n depth) work, but parallel: the GPU path (a serial pass would run on one GPU thread)."""
+    for v in range(2 * n - 1):
+        depth = 0
+        turns = 0
+        c = v
+        while c != 0:
+            p = parent[c]
+            if child[p, 1] == c:
+                turns += 1
+            depth += 1
+            c = p
+        lo = v - (n - 1)
+        if v < n - 1:
+            lo = rng[v, 0]
+        pre[v] = 2 * lo - turns + depth
 
 
 @ti.kernel
