@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
 from pathlib import Path
 
 from taisph.simulation import Simulation
@@ -90,3 +93,20 @@ eps = 1.0e4
 """ + planet_body_toml("planet", 1000, spin_period) + """[materials.basalt_sesame]
 has_strength = false
 """
+
+
+def outputs_by_thread_count(script: str, tmp_path, threads=(1, 2)) -> dict:
+    """Run ``script`` (Python source) once per CPU thread count, each in a fresh interpreter at the repository
+    root as ``python -c script THREADS OUT.npz``; returns {threads: the loaded .npz} (thread-count determinism
+    tests: Taichi's thread count is fixed at ``ti.init``)."""
+    import numpy as np
+
+    root = str(Path(__file__).resolve().parent.parent)
+    env = dict(os.environ, PYTHONPATH=root + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    out = {}
+    for n in threads:
+        f = Path(tmp_path) / f"t{n}.npz"
+        subprocess.run([sys.executable, "-c", script, str(n), str(f)], check=True, cwd=root, env=env,
+                       capture_output=True, timeout=600)
+        out[n] = np.load(f)
+    return out

@@ -2,15 +2,12 @@
 
 from __future__ import annotations
 
-import os
-import subprocess
-import sys
-
 import numpy as np
 import pytest
 
 from taisph.gravity import DirectGravity
 from taisph.gravity import direct as direct_mod
+from tests.helpers import outputs_by_thread_count
 
 
 def _numpy_law(r: np.ndarray, hij: np.ndarray, mode: str, eps: float) -> tuple[np.ndarray, np.ndarray]:
@@ -145,13 +142,6 @@ np.savez(sys.argv[2], **out)
 def test_bit_identical_with_one_and_two_threads(tmp_path):
     """Forces, potentials and W are the same bits with 1 and 2 CPU threads (each i summed by one thread in
     a fixed order; W by a serial loop)."""
-    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    env = dict(os.environ, PYTHONPATH=root + os.pathsep + os.environ.get("PYTHONPATH", ""))
-    out = {}
-    for threads in (1, 2):
-        f = tmp_path / f"t{threads}.npz"
-        subprocess.run([sys.executable, "-c", _THREADS_SCRIPT, str(threads), str(f)], check=True, cwd=root,
-                       env=env, capture_output=True, timeout=600)
-        out[threads] = np.load(f)
+    out = outputs_by_thread_count(_THREADS_SCRIPT, tmp_path)
     for key in out[1].files:
         assert np.array_equal(out[1][key], out[2][key]), key

@@ -10,6 +10,7 @@ import pytest
 from taisph.errors import ConfigError
 from taisph.gravity import DirectGravity, TreeGravity
 from taisph.gravity.barnes_hut import GROUP_SIZE, LEAF_SIZE, THETA
+from tests.helpers import outputs_by_thread_count
 from tests.test_gravity_tree import _random_set, _rel_errors, _solve, plummer_sphere
 
 
@@ -188,18 +189,7 @@ np.savez(sys.argv[2], acc=acc, pot=pot, acc2=acc2, pot2=pot2, w=tg.potential_ene
 def test_bit_identical_with_one_and_two_threads(tmp_path):
     """Forces, potentials and the potential energy of a build and of a refit are the same bits with 1 and
     with 2 CPU threads (each bucket sums its list in a fixed order; the energy is summed in fixed blocks)."""
-    import os
-    import subprocess
-    import sys
-
-    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    env = dict(os.environ, PYTHONPATH=root + os.pathsep + os.environ.get("PYTHONPATH", ""))
-    out = {}
-    for threads in (1, 2):
-        f = tmp_path / f"t{threads}.npz"
-        subprocess.run([sys.executable, "-c", _THREADS_SCRIPT, str(threads), str(f)], check=True, cwd=root,
-                       env=env, capture_output=True, timeout=600)
-        out[threads] = np.load(f)
+    out = outputs_by_thread_count(_THREADS_SCRIPT, tmp_path)
     for key in ("acc", "pot", "acc2", "pot2", "w"):
         assert np.array_equal(out[1][key], out[2][key]), key
 
