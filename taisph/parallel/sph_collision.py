@@ -25,13 +25,12 @@ Scenario generation (the rules; every number is written into the generated file'
   water layers stay resolved (the existing 0.3 Δ shells of 10 %-water bodies at 150–400 particles do).
 * **Impact**: ``[impact]`` with the collision's ``v_imp`` and ``angle_deg`` at contact of the SPH spheres;
   self-gravity on (exact direct summation up to ``direct_gravity_max`` = 1500 particles, Barnes–Hut with
-  θ = 0.6 above).  Per evaluation the tree is the cheaper above ~550 particles (one thread: 7.4 ms against
-  11.4 ms at 1000, 25 ms against 104 ms at 3000, RMS force error 7e-4 / 9e-4;
-  ``python benchmarks/bench_gravity.py --max-n 3000 --threads 1 --repeat 7``), but each collision runs in a
-  fresh process (:mod:`taisph.evolve.sph_task`) and the tree's walk kernel takes ~4 s to compile there
-  (front end and LLVM code generation; the offline cache does not keep machine code), which the ~4 ms it
-  saves per evaluation at 1000 particles does not win back in a collision's 300–1100 steps; at 1500 the
-  saving is ~10 ms per evaluation.  The bodies start ``separation`` = one particle
+  θ = 0.6 above).  Per evaluation, on one thread, the tree (RMS force error ~7e-4) is the cheaper above
+  ~1500 particles in the cell order of a running simulation (~1100 in random order;
+  ``python benchmarks/bench_direct.py``); each collision also runs in a fresh process
+  (:mod:`taisph.evolve.sph_task`), where the tree's walk kernel takes ~4 s to compile (front end and LLVM
+  code generation; the offline cache does not keep machine code) against ~1 s for the direct sum.  The
+  bodies start ``separation`` = one particle
   spacing apart on the two-body orbit that reaches contact with that speed and angle
   (:func:`taisph.setup.impact.impact_geometry`; a pair too slow to have been one spacing apart on that
   orbit, v_imp² < 2GM (1/(R_t + R_p) − 1/(R_t + R_p + Δ)), starts at contact instead, with
@@ -57,9 +56,9 @@ Scenario generation (the rules; every number is written into the generated file'
   ``scenarios/wet_planetesimals.toml``.  ``strength = true/false`` forces the choice.
 * **Time integration** (``scheme = "auto"``): the kick–drift–kick leapfrog (one right-hand side per step,
   :mod:`taisph.integrate.leapfrog`) for strengthless bodies — shocked, viscous flow, for which it gives the
-  outcome of the default Heun scheme (``scenarios/wet_planetesimals.toml`` to every printed digit; the
-  collisions of ``tests/test_sph_collision.py`` measured in benchmarks/README.md) at half the right-hand
-  sides — and ``rk2_adaptive`` with strength, whose undamped elastic waves it suits better.
+  outcome of the default Heun scheme (``scenarios/wet_planetesimals.toml`` to every printed digit; the four
+  collisions of ``benchmarks/bench_loop_collision.py`` the same remnants, benchmarks/README.md) at half the
+  right-hand sides — and ``rk2_adaptive`` with strength, whose undamped elastic waves it suits better.
   ``"rk2_adaptive"`` or ``"leapfrog"`` forces one.
 * **Relaxation** (``relax``, default ``"hydrostatic"``): ``false`` builds uniform lattices at zero pressure
   (the bodies then self-compress during the collision); ``"hydrostatic"`` places each body on its layered
