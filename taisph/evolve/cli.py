@@ -2,7 +2,7 @@
 
     taisph evolve SYSTEM.toml [--outcome sph|scaling|merge] [--realisations K] [--workers N]
                   [--threads-per-worker T] [--scheduler ADDRESS] [--years T] [--out DIR] [--no-compare]
-                  [--collisions-dir DIR]
+                  [--collisions-dir DIR] [--sph-isolation worker|process]
     taisph evolve --resume RUN_DIR
 
 ``--compare`` (default on) runs the same realisations with the cheap models (``scaling`` and ``merge``,
@@ -23,7 +23,7 @@ from pathlib import Path
 from rich.table import Table
 
 from taisph.errors import ConfigError, RunDirError
-from taisph.evolve.system import OUTCOME_MODELS, load_evolve_system
+from taisph.evolve.system import OUTCOME_MODELS, SPH_ISOLATIONS, load_evolve_system
 from taisph.io.atomic import atomic_write_text
 
 # The loop, its report and the Dask engine (taichi, rebound, matplotlib, dask) are imported inside
@@ -41,6 +41,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     e.add_argument("--threads-per-worker", type=int, help="Taichi threads per worker (default 1)")
     e.add_argument("--scheduler", metavar="ADDRESS", help="connect to this Dask scheduler (tcp://host:8786)")
     e.add_argument("--arch", help="Taichi backend of the workers (cpu, cuda, ...)")
+    e.add_argument("--sph-isolation", choices=SPH_ISOLATIONS,
+                   help="run each SPH collision in the Dask worker (default: kernels compiled once per worker) "
+                        "or in a fresh child process of it (taisph/evolve/sph_task.py)")
     e.add_argument("--years", type=float, help="simulated time (default: the file's [evolve] years)")
     e.add_argument("--out", help="run directory (default runs/evolve_<system name>)")
     e.add_argument("--collisions-dir", metavar="DIR",
@@ -118,7 +121,7 @@ def cmd_evolve(args) -> int:
                 "models": _models(outcome, args.compare), "realisations": realisations,
                 "years": settings["years"], "settings": settings, "workers": args.workers or 2,
                 "threads_per_worker": args.threads_per_worker or 1, "scheduler": args.scheduler,
-                "arch": args.arch or "cpu",
+                "arch": args.arch or "cpu", "sph_isolation": args.sph_isolation or "worker",
                 "collisions_dir": str(args.collisions_dir) if args.collisions_dir else str(out / "collisions")}
         resume = False
     console = Console(stderr=True, soft_wrap=True)   # one line per note, never wrapped
@@ -126,10 +129,12 @@ def cmd_evolve(args) -> int:
     engine, sph_task = None, None
     if "sph" in meta["models"] or args.scheduler:  # started first: a bad scheduler leaves no run directory
         import taisph.parallel as parallel
-        from taisph.evolve.sph_task import resolve_sph_in_process
+        from taisph.evolve.sph_task import resolve_sph_in_process, resolve_sph_in_worker
 
         # --resume takes the engine options of this command line where given, else the run's
-        sph_task = functools.partial(resolve_sph_in_process, arch=args.arch or meta["arch"],
+        isolation = args.sph_isolation or meta.get("sph_isolation", "worker")
+        task = resolve_sph_in_worker if isolation == "worker" else resolve_sph_in_process
+        sph_task = functools.partial(task, arch=args.arch or meta["arch"],
                                      threads=args.threads_per_worker or meta["threads_per_worker"])
         engine = parallel.Engine(workers=args.workers or meta["workers"],
                                  threads_per_worker=args.threads_per_worker or meta["threads_per_worker"],

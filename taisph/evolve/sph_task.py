@@ -1,13 +1,24 @@
-"""The ``sph`` outcome as a Dask task that runs :func:`taisph.parallel.resolve_sph` in a child process.
+"""The ``sph`` outcome as a Dask task: :func:`taisph.parallel.resolve_sph` in the worker or in a child process.
 
-Why a child process: each collision's Taichi fields, kernels and memory are released when it ends, and a
-crash in the SPH run (an LLVM assertion, running out of memory) takes down only the child, not the worker.
-(Taichi's CPU backend builds fields only in the thread that called ``ti.init``; the worker plugin of
-:class:`taisph.parallel.Engine` initialises in the task thread, so tasks may also run Taichi directly.)
-The cost is one Python start and Taichi initialisation per collision (kernels come from
-Taichi's offline cache after the first). The child writes the outcome as JSON (atomically); a failed
-child raises, so Dask retries the task, and ``resolve_sph`` resumes a half-run collision from its
-checkpoint.
+Two ways to run a collision (``taisph evolve --sph-isolation``):
+
+* ``worker`` (default, :func:`resolve_sph_in_worker`): in the worker process itself, on the Taichi runtime
+  the worker plugin of :class:`taisph.parallel.Engine` started in the task thread.  Taichi compiles a
+  kernel once per process, so only a worker's first collision pays the start-up and the compilation of its
+  ~45 kernels; a 1000-particle collision then costs ~3-4x less (benchmarks/README.md).  Nothing of a
+  collision outlives it but compiled kernels and a few pooled sort fields of power-of-two sizes; the
+  outcome is the same to the last bit as in a fresh process (tests/test_sph_task.py).  A collision that
+  fails there (an exception other than a configuration error) is run once more in a child process, so a
+  Taichi runtime left in a bad state cannot fail it; a crash that takes down the worker (an LLVM assertion,
+  running out of memory) is Dask's to handle: the nanny restarts the worker and the scheduler re-runs the
+  task (``retries``, :mod:`taisph.parallel.engine`).
+* ``process`` (:func:`resolve_sph_in_process`): a fresh child process per collision.  Each collision's
+  Taichi fields, kernels and memory are released when it ends, and a crash takes down only the child; the
+  cost is one Python start, Taichi initialisation and compilation of every kernel per collision (the
+  offline cache keeps LLVM IR, not machine code).  The child writes the outcome as JSON (atomically); a
+  failed child raises, so Dask retries the task.
+
+Either way ``resolve_sph`` resumes a half-run collision from its checkpoint.
 
     python -m taisph.evolve.sph_task COLLISION.json COLLISIONS_DIR SETTINGS.json OUT.json ARCH THREADS
 """
@@ -15,14 +26,18 @@ checkpoint.
 from __future__ import annotations
 
 import json
+import logging
 import subprocess
 import sys
 import tempfile
 from pathlib import Path
 
 import taisph.runtime as runtime
+from taisph.errors import ConfigError, TaisphError
 from taisph.io.atomic import atomic_write_text
 from taisph.parallel import resolve_sph
+
+log = logging.getLogger(__name__)
 
 
 def resolve_sph_in_process(collision: dict, collisions_dir: str, settings: dict, arch: str = "cpu",
@@ -39,6 +54,29 @@ def resolve_sph_in_process(collision: dict, collisions_dir: str, settings: dict,
             tail = "\n".join((proc.stderr or proc.stdout).strip().splitlines()[-5:])
             raise RuntimeError(f"SPH collision {collision.get('id')} failed (exit {proc.returncode}): {tail}")
         return json.loads(o_path.read_text())
+
+
+def resolve_sph_in_worker(collision: dict, collisions_dir: str, settings: dict, arch: str = "cpu",
+                          threads: int = 1) -> dict:
+    """``resolve_sph(collision, collisions_dir, settings)`` in this process, on its Taichi runtime (module doc).
+
+    Where this process's Taichi was started with other settings than ``arch``/``threads``, or the run
+    raises anything but a :class:`taisph.errors.ConfigError`, the collision runs in a child process
+    (:func:`resolve_sph_in_process`; it resumes from the checkpoint the failed attempt left).
+    """
+    try:
+        runtime.init(arch=arch, precision="f64", threads=threads)   # a no-op where the worker plugin did it
+    except TaisphError as exc:
+        log.warning("SPH collision %s in a child process: %s", collision.get("id"), exc)
+        return resolve_sph_in_process(collision, collisions_dir, settings, arch, threads)
+    try:
+        return resolve_sph(collision, collisions_dir, settings)
+    except ConfigError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - any failure in the shared runtime: once more in a fresh process
+        log.warning("SPH collision %s failed in the worker (%s: %s); running it in a child process",
+                    collision.get("id"), type(exc).__name__, exc)
+        return resolve_sph_in_process(collision, collisions_dir, settings, arch, threads)
 
 
 def main(argv: list[str]) -> int:

@@ -32,6 +32,7 @@ from taisph.errors import ConfigError
 from taisph.nbody.system import SystemSpec, available_presets, system_from_dict
 
 OUTCOME_MODELS = ("sph", "scaling", "merge")
+SPH_ISOLATIONS = ("worker", "process")   # where an SPH collision runs (taisph/evolve/sph_task.py)
 INTEGRATORS = ("ias15", "mercurius", "trace")
 
 

@@ -27,9 +27,10 @@ Scenario generation (the rules; every number is written into the generated file'
   self-gravity on (exact direct summation up to ``direct_gravity_max`` = 1500 particles, Barnes–Hut with
   θ = 0.6 above).  Per evaluation, on one thread, the tree (RMS force error ~7e-4) is the cheaper above
   ~1500 particles in the cell order of a running simulation (~1100 in random order;
-  ``python benchmarks/bench_direct.py``); each collision also runs in a fresh process
-  (:mod:`taisph.evolve.sph_task`), where the tree's walk kernel takes ~4 s to compile (front end and LLVM
-  code generation; the offline cache does not keep machine code) against ~1 s for the direct sum.  The
+  ``python benchmarks/bench_direct.py``), and the tree's walk kernel takes ~4 s to compile (front end and
+  LLVM code generation; the offline cache does not keep machine code) against ~1 s for the direct sum,
+  paid by every process that runs a collision (once per Dask worker, or once per collision with
+  ``--sph-isolation process``: :mod:`taisph.evolve.sph_task`).  The
   bodies start ``separation`` = one particle
   spacing apart on the two-body orbit that reaches contact with that speed and angle
   (:func:`taisph.setup.impact.impact_geometry`; a pair too slow to have been one spacing apart on that

@@ -1,0 +1,50 @@
+"""The loop's SPH task (taisph.evolve.sph_task): a collision run in the worker's own process, after another
+collision there, gives the outcome of a fresh child process to the last bit; a failure in the worker falls
+back to a child process; a configuration error is not retried.
+
+Why bit-identical: both ways run the same kernels on the same inputs with the same thread count, and
+nothing of a collision (arrays, launch plans, the cached argument sets of taisph.launch) may carry over into
+the next one; a stale pointer or pooled buffer that did would change the second collision's numbers.
+"""
+
+import pytest
+
+import taisph.evolve.sph_task as sph_task
+from taisph import runtime
+from taisph.errors import ConfigError
+
+from .test_sph_collision import _collision
+
+SETTINGS_A = {"n_particles": 150, "end_time_factor": 0.15}
+SETTINGS_B = {"n_particles": 260, "end_time_factor": 0.15}   # another particle count: other array sizes
+
+
+def _physical(out: dict) -> dict:
+    """The outcome without wall times and paths (they differ between the runs by construction)."""
+    return {k: v for k, v in out.items() if k not in ("wall_s", "sph_wall_s", "run_dir", "scenario")}
+
+
+def test_in_worker_equals_child_process_and_falls_back(tmp_path, monkeypatch):
+    threads = runtime.current().threads
+    a = sph_task.resolve_sph_in_worker(_collision(0.0), str(tmp_path / "w"), SETTINGS_A, "cpu", threads)
+    b = sph_task.resolve_sph_in_worker(_collision(60.0), str(tmp_path / "w"), SETTINGS_B, "cpu", threads)
+    assert a["state"] == b["state"] == "ran" and b["remnants"]
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("injected failure of the worker's Taichi runtime")
+
+    # the same collision B in a fresh collisions folder, with the in-worker run failing: the child runs it
+    monkeypatch.setattr(sph_task, "resolve_sph", broken)
+    child = sph_task.resolve_sph_in_worker(_collision(60.0), str(tmp_path / "c"), SETTINGS_B, "cpu", threads)
+    assert child["state"] == "ran" and child["run_dir"].startswith(str(tmp_path / "c"))
+    assert _physical(child) == _physical(b)
+
+
+def test_config_errors_are_not_retried_in_a_child(tmp_path, monkeypatch):
+    def no_child(*args, **kwargs):
+        raise AssertionError("a configuration error must not start a child process")
+
+    monkeypatch.setattr(sph_task, "resolve_sph_in_process", no_child)
+    with pytest.raises(ConfigError, match="settings.bogus"):
+        sph_task.resolve_sph_in_worker(_collision(0.0), str(tmp_path), {"bogus": 1}, "cpu",
+                                       runtime.current().threads)
