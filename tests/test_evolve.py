@@ -269,3 +269,22 @@ def test_bad_evolve_setting_names_the_key(tmp_path):
     f.write_text(SYSTEM.format(extra="core_fraction = 0.2\n[evolve]\nyears = -3"))
     with pytest.raises(ConfigError, match=r"evolve\.years"):
         load_evolve_system(f)
+
+
+def test_engine_shape_fills_the_cores_with_the_collisions_in_flight():
+    """Defaults of --workers / --threads-per-worker: one worker per sph realisation (the collisions that can
+    run at once), at most the cores, the cores shared out among them; explicit values are kept."""
+    from taisph.evolve.cli import engine_shape
+
+    for cores in range(1, 17):
+        for systems in range(0, 6):
+            w, t = engine_shape(None, None, systems, False, cores)
+            assert w == max(1, min(systems, cores)) and t == max(1, cores // w)
+            assert w * t <= cores or (w, t) == (1, 1)
+            assert engine_shape(3, None, systems, False, cores) == (3, max(1, cores // 3))
+            w, t = engine_shape(None, 2, systems, False, cores)
+            assert t == 2 and w == max(1, min(systems, cores // 2))
+            assert engine_shape(4, 5, systems, False, cores) == (4, 5)
+            assert engine_shape(None, None, systems, True, cores)[1] == 1   # external workers: 1 thread
+    assert engine_shape(None, None, 1, False, 2) == (1, 2)     # this project's machine, one realisation
+    assert engine_shape(None, None, 2, False, 2) == (2, 1)

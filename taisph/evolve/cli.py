@@ -17,6 +17,7 @@ from __future__ import annotations
 import argparse
 import functools
 import json
+import os
 import time
 from pathlib import Path
 
@@ -37,8 +38,11 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     e.add_argument("system", nargs="?", help="evolve system file (TOML, a composition per body)")
     e.add_argument("--outcome", help="collision outcome model: sph | scaling | merge (default: the file's, sph)")
     e.add_argument("--realisations", type=int, help="ensemble size K (default: the file's, 1)")
-    e.add_argument("--workers", type=int, help="Dask workers of the embedded cluster (default 2)")
-    e.add_argument("--threads-per-worker", type=int, help="Taichi threads per worker (default 1)")
+    e.add_argument("--workers", type=int, help="Dask workers of the embedded cluster (default: as many as SPH "
+                                                 "collisions can be in flight, one per sph realisation, at most "
+                                                 "the cores)")
+    e.add_argument("--threads-per-worker", type=int, help="Taichi threads per worker (default: the cores shared "
+                                                          "out among the workers; 1 with --scheduler)")
     e.add_argument("--scheduler", metavar="ADDRESS", help="connect to this Dask scheduler (tcp://host:8786)")
     e.add_argument("--arch", help="Taichi backend of the workers (cpu, cuda, ...)")
     e.add_argument("--sph-isolation", choices=SPH_ISOLATIONS,
@@ -77,6 +81,26 @@ def _models(outcome: str, compare: bool) -> list[str]:
     if compare:
         models += [m for m in ("scaling", "merge") if m != outcome]
     return models
+
+
+def engine_shape(workers: int | None, threads: int | None, sph_systems: int, external: bool,
+                 cores: int | None = None) -> tuple[int, int]:
+    """Workers and Taichi threads per worker where the command line leaves them out.
+
+    The collisions of one system run one after the other (each waits for the previous outcome), so at most
+    ``sph_systems`` (the sph realisations) are in flight: more workers than that would idle while a lone
+    collision runs on one thread.  The embedded cluster gets min(sph_systems, cores) workers (at least 1)
+    and the cores shared out among them (a 2-core machine runs one realisation's collisions on both
+    cores, two realisations on one core each); an external scheduler's workers get 1 thread each
+    (one GPU or core per worker, as dask-jobqueue starts them).
+    """
+    cores = cores or os.cpu_count() or 1
+    if workers is None:
+        fit = cores // threads if threads else cores      # workers that the cores hold at the asked threads
+        workers = 2 if external else max(1, min(sph_systems, fit))
+    if threads is None:
+        threads = 1 if external else max(1, cores // workers)
+    return workers, threads
 
 
 def _check_args(args) -> None:
@@ -119,10 +143,12 @@ def cmd_evolve(args) -> int:
             raise RunDirError(f"{out}: holds an evolve run already; --resume {out} continues it, or choose --out")
         meta = {"system": es.system.name, "system_file": str(args.system), "outcome": outcome,
                 "models": _models(outcome, args.compare), "realisations": realisations,
-                "years": settings["years"], "settings": settings, "workers": args.workers or 2,
-                "threads_per_worker": args.threads_per_worker or 1, "scheduler": args.scheduler,
+                "years": settings["years"], "settings": settings, "scheduler": args.scheduler,
                 "arch": args.arch or "cpu", "sph_isolation": args.sph_isolation or "worker",
                 "collisions_dir": str(args.collisions_dir) if args.collisions_dir else str(out / "collisions")}
+        meta["workers"], meta["threads_per_worker"] = engine_shape(
+            args.workers, args.threads_per_worker, realisations if "sph" in meta["models"] else 0,
+            args.scheduler is not None)
         resume = False
     console = Console(stderr=True, soft_wrap=True)   # one line per note, never wrapped
     t0 = time.perf_counter()
