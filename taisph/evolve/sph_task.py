@@ -5,7 +5,7 @@ Two ways to run a collision (``taisph evolve --sph-isolation``):
 * ``worker`` (default, :func:`resolve_sph_in_worker`): in the worker process itself, on the Taichi runtime
   the worker plugin of :class:`taisph.parallel.Engine` started in the task thread.  Taichi compiles a
   kernel once per process, so only a worker's first collision pays the start-up and the compilation of its
-  ~45 kernels; a 1000-particle collision then costs ~3-4x less (benchmarks/README.md).  Nothing of a
+  ~45 kernels; the next 1000-particle collisions cost ~1.8x less CPU time (benchmarks/README.md).  Nothing of a
   collision outlives it but compiled kernels and a few pooled sort fields of power-of-two sizes; the
   outcome is the same to the last bit as in a fresh process (tests/test_sph_task.py).  A collision that
   fails there (an exception other than a configuration error) is run once more in a child process, so a
