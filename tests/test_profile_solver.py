@@ -3,13 +3,13 @@ chord iteration on p_c) against closed forms and against an independent solve wi
 
 Tolerances.  Incompressible layers: the right-hand sides are smooth, so the ODE meets its rtol (1e-11):
 measured 1e-11 of p_c in p(r), 4e-12 of M in M(r), 5e-13 in the radii; bounds 1e-9 (the existing
-closed-form test's) for all three.  A Tillotson basalt/ice body: the tabulated ρ(p) is piecewise linear, and
-its kinks (~170 table points crossed here) make every adaptive solution noisy at ~1e-10 to 1e-9 (of p_c, of M); the reference
-below (radius as the variable, DOP853 at rtol 1e-12, Brent on M(R) = M) and the solver were measured 5e-10
-apart in p_c, 6e-11 in the radii, 4e-10 of M in M(r), 1.2e-9 of p_c in p(r); bounds 1e-8.  The mass errors in the message of an
-unbracketed p_c: for one incompressible layer M(p = 0)/M − 1 = (p_c/p_c,0)^(3/2) − 1 exactly, and the
-solver interpolates p linearly in τ = m^(2/3), in which p is linear here, so the three printed digits are
-exact.
+closed-form test's) for all three.  A Tillotson basalt/ice body: the tabulated ρ(p) is piecewise linear,
+and its kinks (~170 table points crossed here) make every adaptive solution noisy at ~1e-10 to 1e-9 (of
+p_c, of M); the reference below (radius as the variable, DOP853 at rtol 1e-12, Brent on M(R) = M) and the
+solver were measured 5e-10 apart in p_c, 6e-11 in the radii, 4e-10 of M in M(r), 1.2e-9 of p_c in p(r);
+bounds 1e-8.  The mass errors in the message of an unbracketed p_c: for one incompressible layer
+M(p = 0)/M − 1 = (p_c/p_c,0)^(3/2) − 1 exactly, and the solver interpolates p linearly in τ = m^(2/3), in
+which p is linear here, so the three printed digits are exact.
 """
 
 import math

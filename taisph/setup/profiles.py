@@ -294,8 +294,8 @@ class _MassShooting:
     def radial_rows(self, p_c: float, r_grids: list[np.ndarray], r_start: float) -> list[tuple]:
         """(p, m) of every layer on its radii ``r_grids[k]`` (the first from r = 0, the layer's outer radius
         last), integrated outwards in r, dp/dr = −G m ρ/r², dm/dr = 4π r² ρ (LSODA, scaled p/p_scale,
-        m/M, r/r_s), from r_start ≪ r_s with the central series p = p_c − (2π/3) G ρ_c² r², m = (4π/3) ρ_c r³;
-        the last row of a layer has m = M_≤k exactly, the surface p_surface."""
+        m/M, r/r_s), from r_start ≪ r_s with the central series p = p_c − (2π/3) G ρ_c² r²,
+        m = (4π/3) ρ_c r³; the last row of a layer has m = M_≤k exactly, the surface p_surface."""
         G, ps, ms, rs = self.G, self.p_scale, self.mass, self.r_scale
         c_p, c_m = G * ms / (ps * rs), 4.0 * math.pi * rs**3 / ms
         rho_c = _scalar_law(self.laws[0])(p_c)
