@@ -1,12 +1,15 @@
 """Layered hydrostatic bodies (taisph.setup.profiles.layered_hydrostatic_profile and its placement) and the
 per-body relaxation (taisph.setup.relax.relax_bodies, ``[relax] per_body = true``).
 
-Tolerances.  Two incompressible layers: the ODE (DOP853, rtol 1e-10) against the closed form, measured
-5e-12 of p_c; bound 1e-9.  One layer against hydrostatic_profile: both root-find p_c on a mass computed
-through a tabulated, piecewise-linear EOS, whose kinks make the integrated mass noisy at ~1e-8 (measured);
-for a compressible 3.7e23 kg basalt body M(p_c) is flat enough that this is ~1e-7 in p_c (measured: radius
-6e-9, p_c 1e-7, ρ_c 2e-8, ρ(r) 6e-7 apart); bounds 1e-7 (radius, ρ_c), 1e-6 (p_c) and 3e-6 (ρ(r)).  Set-up masses are exact
-(the placement only moves particles): 1e-12.  Equilibrium and per-body relaxation: see each test.
+Tolerances.  Two incompressible layers: the solver (shooting in the enclosed mass, LSODA at rtol 1e-11,
+tables integrated in r; tests/test_profile_solver.py) against the closed form, measured 1e-11 of p_c; bound
+1e-9.  One layer against hydrostatic_profile: both run the same shooting on the same EOS table, so p_c, ρ_c
+and the radius agree exactly (measured 0) and ρ(r) differs by the linear interpolation between their
+radial grids of 2001 and 1001 rows (measured 6e-7); bounds 1e-7 (radius, ρ_c), 1e-6 (p_c) and 3e-6 (ρ(r)),
+set for the former solver, whose two root findings on a mass made noisy at ~1e-8 by the kinks of the
+tabulated, piecewise-linear EOS were 1e-7 apart in p_c for this compressible 3.7e23 kg basalt body.
+Set-up masses are exact (the placement only moves particles): 1e-12.  Equilibrium and per-body relaxation:
+see each test.
 """
 
 import math

@@ -81,7 +81,7 @@ Scenario generation (the rules; every number is written into the generated file'
   So the profile removes most of the set-up error and changes the outcome; the per-body damping removes
   the rest (a further ×60) but changes the outcome by 3e-4 of the mass (0.5 % of the remnant's water) at
   ~1.5–2 times the cost of the collision (the relaxation steps of both bodies; solving a profile costs
-  ~0.1 s for an embryo, 0.01 s for a Ceres-mass body).  Hence ``"hydrostatic"`` by default and ``true`` for a study.  The profile makes a body smaller
+  ~0.1 s).  Hence ``"hydrostatic"`` by default and ``true`` for a study.  The profile makes a body smaller
   than its uncompressed radius R (by 4 % for the embryo above), while ``[impact]`` sets speed and angle at
   contact of the uncompressed spheres, so the compressed bodies touch a little later and faster (there
   v² gains 2GM (1/(R_t + R_p − δ) − 1/(R_t + R_p)): 1.3 % in speed for the pair above).
