@@ -117,7 +117,7 @@ ODE_RTOL = 1e-11              # relative tolerance of the LSODA integrations tha
 CENTRAL_PRESSURE_RTOL = 3e-9  # the iteration on p_c stops when its next correction is below this × p_c
 SEARCH_RTOL = 1e-7            # the relative tolerance of the shots of the secant search ...
 SEARCH_SWITCH = 1e-5          # ... until its correction is below this × p_c
-_SECANT_ITERATIONS = 30
+_MAX_SHOTS = 30               # of the secant and chord iteration, before Brent's method takes over
 
 
 class TabulatedDensity:
@@ -183,13 +183,14 @@ class _MassShooting:
 
         d(r²)/dτ = 3/(4π ρ(p)) (τ/r²)^(1/2),     dp/dτ = −(3G/(8π)) (τ/r²)².
 
-    At the centre τ/r² → (4π ρ_c/3)^(2/3) (m = (4π/3) ρ_c r³), so both right-hand sides are finite and
-    (r², p) are power series in τ (p and m are series in r², r³ × series in r²): the integration starts at
-    τ = 0 with r² = 0, p = p_c, no series start.  Layer k is integrated from M_<k to M_≤k with its own ρ_k(p)
-    (the interfaces are fixed τ, no root finding), p carried across.  The shooting condition is
-    p(M; p_c) = p_surface; ρ_k(p) below p_surface is held at ρ_k(p_surface), so a p_c that is too low still
-    reaches M (the body is then the incompressible sphere beyond the point where p fell to p_surface) and
-    p(M; p_c) is continuous and increasing.  Variables are scaled: τ/M^(2/3), r²/r_s², p/p_scale.
+    At the centre τ/r² → (4π ρ_c/3)^(2/3) (m = (4π/3) ρ_c r³), so both right-hand sides are finite and, for
+    a smooth ρ(p), (r², p) are power series in τ (p and m are series in r², r³ × series in r²).  The
+    integration therefore starts at τ = 0 with r² = 0, p = p_c, without a series start.  Layer k is
+    integrated from M_<k to M_≤k with its own ρ_k(p) (the interfaces are fixed τ: no events, no root
+    finding), p carried across.  The shooting condition is p(M; p_c) = p_surface.  ρ_k(p) below p_surface is
+    held at ρ_k(p_surface), so that a p_c too low still reaches M (beyond the mass where p fell to p_surface
+    the body goes on at its surface densities, r stays bounded) and p(M; p_c) is continuous in p_c (and
+    increasing: measured slope 0.5–1).  Variables are scaled: τ/M^(2/3), r²/r_s², p/p_scale.
     """
 
     def __init__(self, rho_of_p, layer_mass: np.ndarray, G: float, p_surface: float, r_scale: float,
@@ -271,8 +272,11 @@ class _MassShooting:
         p0 = self.p_surface
         f0, _ = self.residual(p0, rtol)
         slope, p1 = 1.0, p0 - f0
-        for _ in range(_SECANT_ITERATIONS):
-            f1, rows = self.residual(p1, rtol)
+        for _ in range(_MAX_SHOTS):
+            try:
+                f1, rows = self.residual(p1, rtol)
+            except ValueError:      # a wild iterate: Brent's method, in [lo, hi], says what is wrong
+                break
             if rtol == SEARCH_RTOL and f1 != f0:
                 slope = (f1 - f0) / (p1 - p0)
             step = -f1 / slope
@@ -284,6 +288,8 @@ class _MassShooting:
                 break
             if abs(step) <= SEARCH_SWITCH * abs(p1):
                 rtol = ODE_RTOL
+            if not self.p_surface < p1 + step < 10.0 * hi:
+                break
             p0, f0, p1 = p1, f1, p1 + step
         f_lo, f_hi = self.residual(lo)[0], self.residual(hi)[0]
         if f_lo * f_hi > 0.0:
@@ -395,7 +401,7 @@ def hydrostatic_profile(material, mass: float, G: float, u: float = 0.0, p_surfa
     p_c, rows = found
     r0 = 1e-6 * r_s
     r = np.concatenate([[0.0], np.linspace(r0, math.sqrt(rows[-1][-1, 1]), n_out)[1:]])
-    (p, m), = shooting.radial_rows(p_c, [r], r0)
+    [(p, m)] = shooting.radial_rows(p_c, [r], r0)
     rho = np.interp(p, p_t, rho_t)
     return HydrostaticProfile(r=r, rho=rho, p=p, m=m, u=float(u), G=float(G))
 
