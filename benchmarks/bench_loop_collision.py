@@ -14,9 +14,10 @@ process, as one Dask worker runs them (the first pays the compilation).  ``--iso
 runs both, the worker series first.  The JSON gives per way and case the regime, the largest and second
 remnant and the debris as fractions of the pair's mass, the water in the largest remnant as a fraction of
 all water, the energy error, the steps, the wall, CPU (this process and its children) and SPH time, and
-whether the two ways gave the same remnants to the last bit.  To compare with another version, run the
-same command with ``PYTHONPATH`` pointing at a checkout of it (the child inherits it):
-``git archive REV | tar -x -C /tmp/old && PYTHONPATH=/tmp/old python benchmarks/bench_loop_collision.py``.
+whether the two ways gave the same remnants to the last bit.  To compare with another version, run it
+from inside a checkout of that version (the child, started with ``python -m``, imports taisph from the
+current folder before ``PYTHONPATH``): ``git archive REV | tar -x -C /tmp/old && cd /tmp/old &&
+PYTHONPATH=. python /path/to/this/bench_loop_collision.py``.
 """
 
 from __future__ import annotations
@@ -33,7 +34,7 @@ import time
 import numpy as np
 
 from taisph import runtime
-from taisph.evolve.sph_task import resolve_sph_in_process, resolve_sph_in_worker
+from taisph.evolve.sph_task import resolve_sph_in_process
 from taisph.parallel.sph_collision import G_SI
 
 ROT = np.array([[0.0, -0.6, 0.8], [0.0, 0.8, 0.6], [-1.0, 0.0, 0.0]])   # some heliocentric orientation
@@ -77,7 +78,9 @@ def run_case(name: str, settings: dict, threads: int, isolation: str = "process"
     folder = tempfile.mkdtemp(prefix=f"taisph-loop-{name}-")
     try:
         t0, c0 = time.perf_counter(), _cpu_s()
-        task = resolve_sph_in_worker if isolation == "worker" else resolve_sph_in_process
+        task = resolve_sph_in_process
+        if isolation == "worker":   # imported here: a version from before it can still run the process way
+            from taisph.evolve.sph_task import resolve_sph_in_worker as task
         out = task(collision(name), folder, settings, "cpu", threads)
         wall, cpu = time.perf_counter() - t0, _cpu_s() - c0
     finally:
