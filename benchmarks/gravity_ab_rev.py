@@ -27,6 +27,7 @@ with contextlib.redirect_stdout(sys.stderr):
 
     runtime.init("cpu", "f64", threads=int(os.environ.get("THREADS", "1")))
     import bench_gravity as bg
+    import taichi as ti
 
     from taisph.gravity import TreeGravity, barnes_hut, tree
 
@@ -44,7 +45,10 @@ def _old_tree():
 
 
 def _walk_old(old, s, acc, pot) -> None:
-    """f657617's TreeGravity.walk (its walk_kernel signature) on the tree arrays of s."""
+    """f657617's TreeGravity.walk (its walk_kernel signature) on the tree arrays of s (its local list, which the
+    solver no longer has, made here)."""
+    if getattr(s, "_llist", None) is None:
+        s._llist = ti.ndarray(ti.f64, shape=(tree.M_COLS, s._nchunk * s._lcap))
     old.walk_kernel(s._n, s._nsb, s._nchunk, s._mcap, s._pcap, s._xs, s._ms, s._hs, s._brow, s._bfirst, s._sbrow,
                     s._sbb, s._pend, s._qcap, s.group_size, barnes_hut.PEND_RADIUS, s._skip, s._lo_row, s._wnode,
                     s._wmom, s._mlist, s._plist, s._pidx, s._llist, s._lcap, s.theta_local, s.leaf_size,

@@ -9,11 +9,21 @@ from tests.test_gravity_tree import _random_set, _rel_errors, _solve
 
 
 @ti.kernel
-def _expand(src: ti.types.ndarray(), nl: ti.i32, c: ti.types.ndarray(), xs: ti.types.ndarray(), nt: ti.i32,
-            out: ti.types.ndarray(), quad: ti.template()):
+def _expand_rows(wnode: ti.types.ndarray(), wmom: ti.types.ndarray(), lrow: ti.types.ndarray(),
+                 lnext: ti.types.ndarray(), nl: ti.i32, c: ti.types.ndarray(), xs: ti.types.ndarray(), nt: ti.i32,
+                 out: ti.types.ndarray(), quad: ti.template()):
     for _ in range(1):
-        loc = tree._m2l(0, nl, c[0], c[1], c[2], src, 0.0, quad)
+        loc, _blk, _pos = tree._m2l(lrow, lnext, 0, 0, nl, c[0], c[1], c[2], wnode, wmom, 0.0, quad)
         tree._l2p(loc, 0, nt, c[0], c[1], c[2], xs, out)
+
+
+def _expand(src: np.ndarray, nl: int, c: np.ndarray, xs: np.ndarray, nt: int, out: np.ndarray, quad: bool) -> None:
+    """Local expansion about c of the nl nodes src[:, :nl] (local-list columns, see _node), evaluated at xs."""
+    wnode = np.zeros((nl, tree.W_COLS))
+    wnode[:, tree.W_COM:tree.W_COM + 3] = src[:3, :nl].T
+    wnode[:, tree.W_MASS] = src[3, :nl]
+    wmom = np.ascontiguousarray(src[4:10, :nl].T)
+    _expand_rows(wnode, wmom, np.arange(nl, dtype=np.int32), np.zeros(1, dtype=np.int32), nl, c, xs, nt, out, quad)
 
 
 def _node(xs: np.ndarray, ms: np.ndarray) -> np.ndarray:
@@ -159,3 +169,23 @@ def test_bad_local_ratio_and_the_theta_l_cap():
     assert TreeGravity(10, theta=0.5, local_ratio=0.9).theta_local == pytest.approx(0.45)
     assert TreeGravity(10, theta=1.5).theta_local == THETA_L_MAX
     assert TreeGravity(10, theta=0.0).theta_local == 0.0
+
+
+def test_local_list_pool_too_small_is_regrown(rng, monkeypatch):
+    """The walk's local lists need more blocks than the pool holds (one block per chunk to start with): the
+    walk is repeated with a larger pool, with the same bits as a solver whose pool was large enough."""
+    from taisph.gravity import barnes_hut
+
+    x, m, h = _random_set(rng, 7000)
+    ref = TreeGravity(len(x), G=1.0)
+    a_ref, p_ref = _solve(ref, x, m, h)
+    monkeypatch.setattr(barnes_hut, "LOCAL_STORE", 0)
+    small = TreeGravity(len(x), G=1.0)
+    small.build(x, m, h)
+    assert small._lnext.shape[0] == small._nchunk
+    per_chunk = ref._stats.to_numpy()[:ref._nchunk, 2]
+    assert per_chunk.max() > tree.LBLOCK                      # so the small pool must overflow
+    a, p = _solve(small, x, m, h)
+    assert small._lnext.shape[0] > small._nchunk
+    assert small.local_interactions() == ref.local_interactions()
+    assert np.array_equal(a, a_ref) and np.array_equal(p, p_ref)

@@ -30,8 +30,9 @@ REBUILD_INTERVAL = 1
 CPU_CHUNKS = 128
 LIST_CAP = (512, 1024)         # multipole and particle entries of one chunk's list (CPU)
 CUDA_LIST_CAP = (64, 128)
-LOCAL_CAP = 256                # local-expansion (far node) entries of one chunk's list (CPU)
+LOCAL_CAP = 256                # a local expansion's M2L terms are summed in blocks of this many (CPU)
 CUDA_LOCAL_CAP = 32
+LOCAL_STORE = 32               # local-list rows per particle to start with (grown when a walk needs more)
 SUPER_SIZE = 512     # particles per super-bucket (the first walk level; at least group_size)
 SUB_SIZE = 8         # kernel softening: the kernel pairs of a bucket are split again per sub-group of this many of
 #                      its particles into Newtonian and kernel pairs (tree._flush; 8, 16 and 32 within the noise)
@@ -145,7 +146,11 @@ class TreeGravity:
         self._mlist = None
         self._plist = None
         self._stats = None
-        self._llist = None
+        self._lrow = None              # the walk's local lists (DFS rows in linked blocks), for tree.local_kernel
+        self._lnext = None
+        self._lpool = ti.ndarray(ti.i32, shape=(1,))
+        self._lcount_s = None
+        self._lcount_b = None
         self._eblock = ti.ndarray(real, shape=((cap + tree.ENERGY_BLOCK - 1) // tree.ENERGY_BLOCK,))
         self._asort = ti.ndarray(real, shape=(cap, 4))
         self._energy = ti.ndarray(real, shape=(1,))
@@ -270,10 +275,19 @@ class TreeGravity:
             self._sidx = ti.ndarray(ti.i32, shape=(self._nchunk * self._pcap,))
         if self._pend is None or self._pend.shape[0] < self._nchunk * self._qcap:
             self._pend = ti.ndarray(ti.i32, shape=(self._nchunk * self._qcap, 2))
-        if self._llist is None or self._llist.shape[1] < self._nchunk * self._lcap:
-            self._llist = ti.ndarray(real, shape=(tree.M_COLS, self._nchunk * self._lcap))
+        if self._lcount_b is None or self._lcount_b.shape[0] < self._nb:
+            self._lcount_b = ti.ndarray(ti.i32, shape=(max(self._nb, 1),))
+        if self._lcount_s is None or self._lcount_s.shape[0] < nb:
+            self._lcount_s = ti.ndarray(ti.i32, shape=(max(nb, 1),))
+        self._grow_local_store(self._nchunk + -(-LOCAL_STORE * self._n // tree.LBLOCK))
         if self._stats is None or self._stats.shape[0] < self._nchunk:
             self._stats = ti.ndarray(ti.i64, shape=(self._nchunk, 4))
+
+    def _grow_local_store(self, blocks: int) -> None:
+        """Room for at least ``blocks`` blocks of tree.LBLOCK local-list rows (grown, never shrunk)."""
+        if self._lnext is None or self._lnext.shape[0] < blocks:
+            self._lnext = ti.ndarray(ti.i32, shape=(blocks,))
+            self._lrow = ti.ndarray(ti.i32, shape=(blocks * tree.LBLOCK,))
 
     def walk(self, acc, pot) -> None:
         """Evaluate acceleration and potential of every particle on the tree of the last :meth:`build`."""
@@ -286,13 +300,24 @@ class TreeGravity:
         self._last_energy = None
         if n == 0:
             return
-        tree.walk_kernel(n, self._nsb, self._nchunk, self._mcap, self._pcap, self._xs, self._ms, self._hs,
-                         self._brow, self._bfirst, self._sbrow, self._sbb, self._pend, self._qcap, self.group_size,
-                         PEND_RADIUS, self._skip, self._lo_row, self._wnode, self._wmom, self._mlist,
-                         self._plist, self._pidx, self._slist, self._sidx, max(int(self.sub_size), 1),
-                         self._llist, self._lcap, self.theta_local,
-                         self.leaf_size, self.eps ** 2, self.mode, self.quadrupole,
-                         self._asort, self._stats, 1 if tree._is_cuda() else tree.CPU_GRAIN)
+        grain = 1 if tree._is_cuda() else tree.CPU_GRAIN
+        while True:
+            tree.walk_kernel(n, self._nsb, self._nchunk, self._mcap, self._pcap, self._xs, self._ms, self._hs,
+                             self._brow, self._bfirst, self._sbrow, self._sbb, self._pend, self._qcap,
+                             self.group_size, PEND_RADIUS, self._skip, self._lo_row, self._wnode, self._wmom,
+                             self._mlist, self._plist, self._pidx, self._slist, self._sidx,
+                             max(int(self.sub_size), 1), self._lrow, self._lnext, self._lpool, self._lcount_s,
+                             self._lcount_b, self.theta_local, self.leaf_size, self.eps ** 2, self.mode,
+                             self.quadrupole, self._asort, self._stats, grain)
+            n_local = self._stats.to_numpy()[:self._nchunk, 2]
+            blocks = int(np.maximum(-(-n_local // tree.LBLOCK), 1).sum())     # the walk's need
+            if blocks <= self._lnext.shape[0]:
+                break
+            self._grow_local_store(blocks + blocks // 4)   # rare: the lists did not fit; walk again
+        if n_local.any():
+            tree.local_kernel(self._nsb, self._nchunk, self._xs, self._brow, self._bfirst, self._sbrow, self._sbb,
+                              self._skip, self._wnode, self._wmom, self._lrow, self._lnext, self._lcount_s,
+                              self._lcount_b, self._lcap, self.eps ** 2, self.quadrupole, self._asort, grain)
         tree.scatter_kernel(n, self._ms, self._perm, self.G, self._asort, acc, pot, self._eblock, self._energy)
 
     def interactions(self) -> tuple[int, int]:

@@ -446,8 +446,8 @@ def _clear_of(lo, hi, sup, cur, wnode: ti.template(), mode: ti.template()):
 
 @ti.func
 def _put_node(lst: ti.template(), e, cur, com, wnode: ti.template(), wmom: ti.template(), quad: ti.template()):
-    """Write node ``cur`` (com, mass and, with ``quad``, its second moment) as column ``e`` of a multipole or
-    local-expansion list (layout M_COLS)."""
+    """Write node ``cur`` (com, mass and, with ``quad``, its second moment) as column ``e`` of a multipole
+    list (layout M_COLS)."""
     for d in ti.static(range(3)):
         lst[d, e] = com[d]
     lst[3, e] = wnode[cur, W_MASS]
@@ -800,8 +800,11 @@ L_COLS = 1 + 3 + 6 + 10 + 15 + 21     # a local expansion: P0 | A0 (3) | A1 (6) 
 
 
 @ti.func
-def _m2l(lbase, nl, cx, cy, cz, llist: ti.template(), eps2, quad: ti.template()):
-    """Local expansion about the group centre c of the nl nodes (com, mass, I) in llist[:, lbase:lbase+nl].
+def _m2l(lrow: ti.template(), lnext: ti.template(), blk, pos, cnt, cx, cy, cz, wnode: ti.template(),
+         wmom: ti.template(), eps2, quad: ti.template()):
+    """Local expansion about the group centre c of the next cnt nodes (com, mass, I) of a local list, by
+    their DFS rows in the node tables ``wnode``, ``wmom``: the list's rows from position ``pos`` of its block
+    ``blk`` on (lrow[blk LBLOCK + pos], ..., the blocks linked by lnext: see :func:`_push_row`).
 
     With R = c - com, s^2 = R^2 + eps^2 and D the derivative tensors of g = 1/s (eps = 0 for kernel
     softening; for Plummer softening every formula holds with s in place of r), n = 1..5::
@@ -834,15 +837,21 @@ def _m2l(lbase, nl, cx, cy, cz, llist: ti.template(), eps2, quad: ti.template())
 
     (Cartesian multipole-to-local translation as in the fast multipole method of Greengard & Rokhlin 1987
     and falcON: Dehnen 2000, ApJ 536, L39; Dehnen 2002, J. Comput. Phys. 179, 27, sec. 2.)  Returns the
-    L_COLS coefficients (P0 | A0 | A1 | A2 | A3 | A4 by sorted index tuples) summed over the list in order.
+    L_COLS coefficients (P0 | A0 | A1 | A2 | A3 | A4 by sorted index tuples) summed over the rows in order,
+    and the list position after them (blk, pos).
     """
     loc = ti.Vector([0.0 for _ in ti.static(range(L_COLS))])
-    for e in range(lbase, lbase + nl):
-        rx = cx - llist[0, e]
-        ry = cy - llist[1, e]
-        rz = cz - llist[2, e]
+    for _ in range(cnt):
+        if pos == LBLOCK:
+            blk = lnext[blk]
+            pos = 0
+        row = lrow[blk * LBLOCK + pos]
+        pos += 1
+        rx = cx - wnode[row, W_COM]
+        ry = cy - wnode[row, W_COM + 1]
+        rz = cz - wnode[row, W_COM + 2]
         r = ti.Vector([rx, ry, rz])
-        mass = llist[3, e]
+        mass = wnode[row, W_MASS]
         inv = 1.0 / ti.sqrt(rx * rx + ry * ry + rz * rz + eps2)
         inv2 = inv * inv
         j3 = inv * inv2                  # powers of 1/s
@@ -879,7 +888,7 @@ def _m2l(lbase, nl, cx, cy, cz, llist: ti.template(), eps2, quad: ti.template())
                 v -= 15.0 * m7 * r[z]
             a4[k] = v
         if ti.static(quad):
-            mom = ti.Vector([llist[4 + q, e] for q in ti.static(range(6))])
+            mom = ti.Vector([wmom[row, q] for q in ti.static(range(6))])
             ir = ti.Vector([mom[0] * rx + mom[3] * ry + mom[4] * rz, mom[3] * rx + mom[1] * ry + mom[5] * rz,
                             mom[4] * rx + mom[5] * ry + mom[2] * rz])
             rir = r.dot(ir)
@@ -907,7 +916,22 @@ def _m2l(lbase, nl, cx, cy, cz, llist: ti.template(), eps2, quad: ti.template())
         loc += ti.Vector([p0] + [a0[d] for d in ti.static(range(3))] + [a1[q] for q in ti.static(range(6))]
                          + [a2[q] for q in ti.static(range(10))] + [a3[q] for q in ti.static(range(15))]
                          + [a4[q] for q in ti.static(range(21))])
-    return loc
+    return loc, blk, pos
+
+
+@ti.func
+def _m2l_blocked(lrow: ti.template(), lnext: ti.template(), blk, pos, cnt, block, cx, cy, cz,
+                 wnode: ti.template(), wmom: ti.template(), eps2, quad: ti.template()):
+    """:func:`_m2l` of the next cnt rows of a local list, summed in consecutive runs of ``block`` rows: each
+    run from zero, the runs added in order (the summation order of the walk's former local list of
+    ``block`` entries, summed into the expansion whenever full).  Returns the coefficients and the list
+    position after the rows."""
+    loc = ti.Vector([0.0 for _ in ti.static(range(L_COLS))])
+    for k in range((cnt + block - 1) // block):
+        part, blk, pos = _m2l(lrow, lnext, blk, pos, ti.min(block, cnt - k * block), cx, cy, cz, wnode, wmom,
+                              eps2, quad)
+        loc += part
+    return loc, blk, pos
 
 
 @ti.func
@@ -960,6 +984,30 @@ def _l2p(loc, lo, hi, cx, cy, cz, xs: ti.template(), asort: ti.template()):
 # Iterations per chunk of the walk's outer loop on the CPU (see walk_kernel): Taichi's CPU range-for makes
 # tasks of max(512, min(1024, N / (32 threads))) iterations, so 1024 puts one chunk in each task.
 CPU_GRAIN = 1024
+# Rows per block of the walk's local lists (see _push_row).
+LBLOCK = 1024
+
+
+@ti.func
+def _push_row(lrow: ti.template(), lnext: ti.template(), lpool: ti.template(), blk, pos, row):
+    """Append the DFS row ``row`` to a chunk's local list, position ``pos`` of its block ``blk`` (block k
+    holds lrow[k LBLOCK : (k+1) LBLOCK]); returns the new (blk, pos).  A full block is followed by the next
+    free one of the pool (lpool[0]: blocks handed out; lnext[blk] links them); when the pool (lnext.shape[0]
+    blocks) runs out, blk = -1 and nothing more is written (the walk's count of local terms shows the
+    caller how many blocks it needs).  Where a chunk's blocks lie depends on the thread timing, what they
+    hold does not."""
+    if pos == LBLOCK and blk >= 0:
+        nxt = ti.atomic_add(lpool[0], 1)
+        if nxt < lnext.shape[0]:
+            lnext[blk] = nxt
+            blk = nxt
+        else:
+            blk = -1
+        pos = 0
+    if blk >= 0:
+        lrow[blk * LBLOCK + pos] = row
+        pos += 1
+    return blk, pos
 
 
 @ti.kernel
@@ -970,24 +1018,27 @@ def walk_kernel(n: ti.i32, nsb: ti.i32, nchunk: ti.i32, mcap: ti.i32, pcap: ti.i
                 skip: ti.types.ndarray(), lo_row: ti.types.ndarray(),
                 wnode: ti.types.ndarray(), wmom: ti.types.ndarray(), mlist: ti.types.ndarray(),
                 plist: ti.types.ndarray(), pidx: ti.types.ndarray(), slist: ti.types.ndarray(),
-                sidx: ti.types.ndarray(), sub: ti.i32, llist: ti.types.ndarray(), lcap: ti.i32,
+                sidx: ti.types.ndarray(), sub: ti.i32, lrow: ti.types.ndarray(), lnext: ti.types.ndarray(),
+                lpool: ti.types.ndarray(), lcount_s: ti.types.ndarray(), lcount_b: ti.types.ndarray(),
                 theta_l: float, leaf_size: ti.i32, eps2: float, mode: ti.template(), quad: ti.template(),
                 asort: ti.types.ndarray(), stats: ti.types.ndarray(), grain: ti.template()):
     """Two-level group walk with local expansions: per super-bucket S a walk that collects the far field of
     S into one local expansion and leaves the rest of the tree to its buckets as a list of DFS row ranges;
-    per bucket B of S a walk of those ranges that builds B's local expansion and an interaction list, then
-    every particle of B sums the list and evaluates both expansions.
+    per bucket B of S a walk of those ranges that lists the nodes of B's local expansion and builds an
+    interaction list, which every particle of B then sums; the expansions are summed and evaluated
+    afterwards, by :func:`local_kernel`.
 
     Super-bucket S (the largest nodes with at most SUPER_SIZE particles, box [s_lo, s_hi], centre c_S =
     box centre, radius r_S = half its diagonal, largest smoothing length h_S), walked from the root: a node
     (com, radius r_node about its com, see W_RAD) with |com - c_S| theta_L > r_node + r_S whose box inflated
-    by h_S + h_max(node) is disjoint from S's box goes into S's local expansion (:func:`_m2l`; the
-    expansion converges for every target in S and no pair is within the softening support).  A node that
-    is not, but has at most ``group_size`` particles, or r_node <= ``pend_rad`` r_S, or is a multipole for
-    the whole of S (the criterion below on S's box, which then holds for each bucket of S), is *pending*:
-    its row range [row, skip) is left to the buckets (adjacent ranges merged).  Any other node is opened.
-    ``qcap`` ranges per chunk; when they run out, the last one is the rest of the tree from the current
-    row (any remaining rows are a valid walk range), so any walk fits.
+    by h_S + h_max(node) is disjoint from S's box goes into S's local expansion (its M2L term, :func:`_m2l`,
+    is summed by :func:`local_kernel`; the expansion converges for every target in S and no pair is within
+    the softening support).  A node that is not, but has at most ``group_size`` particles, or
+    r_node <= ``pend_rad`` r_S, or is a multipole for the whole of S (the criterion below on S's box, which
+    then holds for each bucket of S), is *pending*: its row range [row, skip) is left to the buckets
+    (adjacent ranges merged).  Any other node is opened.  ``qcap`` ranges per chunk; when they run out, the
+    last one is the rest of the tree from the current row (any remaining rows are a valid walk range), so
+    any walk fits.
 
     Bucket B (box [b_lo, b_hi], centre c_B, radius r_B, h_B), walked over S's pending ranges in order: a
     node goes into B's local expansion by the same criterion with (c_B, r_B, h_B); else it is accepted as a
@@ -997,21 +1048,25 @@ def walk_kernel(n: ti.i32, nsb: ti.i32, nchunk: ti.i32, mcap: ti.i32, pcap: ti.i
     every pair is then beyond 2 h_ij, where the Newtonian multipole is exact in the softening).  The
     particles of an opened node with at most ``leaf_size`` particles go to the list one by one, summed pair
     by pair (softened), self pair left out.  An accepted node's com, mass and second moment are copied into
-    the list, so the evaluation streams contiguous memory (see :func:`_flush`); the nodes of a local
-    expansion likewise into ``llist`` (``lcap`` columns per chunk), summed into the expansion's
-    coefficients whenever full.  Each particle of B then adds B's and S's expansions (:func:`_l2p`).  Every
-    node of the tree thus acts on every particle exactly once, through S's expansion, B's, B's multipole
-    list or B's pair list.  theta_L = 0: no local expansions (S's walk only splits the tree), the
-    single-level group walk with the same interactions.
+    the list, so the evaluation streams contiguous memory (see :func:`_flush`).  The nodes of S's and B's
+    local expansions are only listed, by their DFS rows, in the chunk's local list (``lrow``: blocks of
+    LBLOCK rows from a pool, linked by ``lnext``, see :func:`_push_row`; lcount_s[S], lcount_b[B] rows per
+    group, the groups in walk order); :func:`local_kernel` then sums their M2L terms and adds B's and S's
+    expansions to each particle of B (:func:`_l2p`).  The M2L is large code (the fifth-order derivative
+    tensors) and compiles once there: inlined into this kernel (four times, as before) it took about 4/5
+    of its compile time.  Every node of the tree thus acts on every particle exactly once, through S's
+    expansion, B's, B's multipole list or B's pair list.  theta_L = 0: no local expansions (S's walk only
+    splits the tree), the single-level group walk with the same interactions.
 
     The super-buckets are split into ``nchunk`` contiguous chunks, one per outer (parallel) iteration, each
     with its own list scratch (``mcap`` multipole and ``pcap`` particle columns); a list that fills up is
     evaluated and emptied (so any walk fits).  Each bucket accumulates into its own rows of ``asort``
     (sorted order, columns a_x a_y a_z phi, per G) in a fixed order: a bucket's result depends neither on
     the others nor on the thread count (bit-reproducible).  With group size 1 every bucket is one particle:
-    the classical per-particle walk.  stats[c] = (multipole, pair, local) interactions summed by chunk c
-    (the self pair counted; local: node-to-expansion terms of S's and B's).  ``sbb[s] .. sbb[s+1]-1`` are
-    the buckets of super-bucket s.
+    the classical per-particle walk.  stats[c] = (multipole, pair, local, kernel-pair) interactions summed by
+    chunk c (the self pair counted; local: node-to-expansion terms of S's and B's, the rows of the chunk's
+    local list, written only while the pool lasts: the caller checks that they fit).
+    ``sbb[s] .. sbb[s+1]-1`` are the buckets of super-bucket s.
 
     ``grain``: the outer loop runs over nchunk x grain iterations of which every grain-th walks chunk
     t / grain.  Taichi's CPU backend gives each thread-pool task at least 512 consecutive iterations of a
@@ -1021,13 +1076,15 @@ def walk_kernel(n: ti.i32, nsb: ti.i32, nchunk: ti.i32, mcap: ti.i32, pcap: ti.i
     """
     end = 2 * n - 1
     tl2 = theta_l * theta_l
+    lpool[0] = nchunk                      # blocks 0 .. nchunk-1 are the chunks' first local-list blocks
     for t in range(nchunk * grain):
         if t % grain != 0:
             continue
         c = t // grain
         mbase = c * mcap
         pbase = c * pcap
-        lbase = c * lcap
+        lblk = c                           # this chunk's local lists: current block and position in it
+        lpos = 0
         qbase = c * qcap
         n_mult = ti.i64(0)
         n_pair = ti.i64(0)
@@ -1044,9 +1101,7 @@ def walk_kernel(n: ti.i32, nsb: ti.i32, nchunk: ti.i32, mcap: ti.i32, pcap: ti.i
             scen = 0.5 * (slo + shi)
             r_s = 0.5 * (shi - slo).norm()
             r_pend = pend_rad * r_s
-            sloc = ti.Vector([0.0 for _ in ti.static(range(L_COLS))])
             nl = 0
-            nls = 0
             npend = 0
             cur = 0
             while cur < end:
@@ -1065,11 +1120,7 @@ def walk_kernel(n: ti.i32, nsb: ti.i32, nchunk: ti.i32, mcap: ti.i32, pcap: ti.i
                     if dc.dot(dc) * tl2 > rr * rr:
                         local = _clear_of(slo, shi, sup_s, cur, wnode, mode)
                     if local:
-                        if nl == lcap:
-                            sloc += _m2l(lbase, nl, scen[0], scen[1], scen[2], llist, eps2, quad)
-                            nls += nl
-                            nl = 0
-                        _put_node(llist, lbase + nl, cur, com, wnode, wmom, quad)
+                        lblk, lpos = _push_row(lrow, lnext, lpool, lblk, lpos, cur)
                         nl += 1
                 pending = cnt <= group_size or wnode[cur, W_RAD] <= r_pend
                 if not local and not pending:          # a multipole for every bucket of S: their walks decide
@@ -1088,10 +1139,8 @@ def walk_kernel(n: ti.i32, nsb: ti.i32, nchunk: ti.i32, mcap: ti.i32, pcap: ti.i
                     cur = nxt
                 else:
                     cur += 1
-            if nl > 0 or nls > 0:
-                sloc += _m2l(lbase, nl, scen[0], scen[1], scen[2], llist, eps2, quad)
-            n_loc += nls + nl
-            s_local = nl > 0 or nls > 0
+            lcount_s[sb] = nl
+            n_loc += nl
             for b in range(sbb[sb], sbb[sb + 1]):
                 # -- phases 1 and 2, a bucket B of S: walk of the pending ranges, then the lists
                 br = brow[b]
@@ -1107,11 +1156,9 @@ def walk_kernel(n: ti.i32, nsb: ti.i32, nchunk: ti.i32, mcap: ti.i32, pcap: ti.i
                         asort[i, q] = 0.0
                 cen = 0.5 * (blo + bhi)
                 r_b = 0.5 * (bhi - blo).norm()
-                loc = ti.Vector([0.0 for _ in ti.static(range(L_COLS))])
                 nm = 0
                 npr = 0
                 nl = 0
-                nlb = 0                     # local-list entries of this bucket already flushed into loc
                 for iq in range(npend):
                     cur = pend[qbase + iq, 0]
                     qend = pend[qbase + iq, 1]
@@ -1130,12 +1177,7 @@ def walk_kernel(n: ti.i32, nsb: ti.i32, nchunk: ti.i32, mcap: ti.i32, pcap: ti.i
                                 accept = _clear_of(blo, bhi, sup_b, cur, wnode, mode)
                             local = local and accept
                         if local:
-                            if nl == lcap:
-                                loc += _m2l(lbase, nl, cen[0], cen[1], cen[2], llist, eps2, quad)
-                                n_loc += nl
-                                nlb += nl
-                                nl = 0
-                            _put_node(llist, lbase + nl, cur, com, wnode, wmom, quad)
+                            lblk, lpos = _push_row(lrow, lnext, lpool, lblk, lpos, cur)
                             nl += 1
                             cur = nxt
                         elif accept:
@@ -1171,16 +1213,71 @@ def walk_kernel(n: ti.i32, nsb: ti.i32, nchunk: ti.i32, mcap: ti.i32, pcap: ti.i
                 n_mult += nm * (hi - lo)
                 n_soft += r1
                 n_pair += r2
-                if nl > 0 or nlb > 0:
-                    loc += _m2l(lbase, nl, cen[0], cen[1], cen[2], llist, eps2, quad)
-                    _l2p(loc, lo, hi, cen[0], cen[1], cen[2], xs, asort)
-                if s_local:
-                    _l2p(sloc, lo, hi, scen[0], scen[1], scen[2], xs, asort)
+                lcount_b[b] = nl
                 n_loc += nl
         stats[c, 0] = n_mult
         stats[c, 1] = n_pair
         stats[c, 2] = n_loc
         stats[c, 3] = n_soft
+
+
+@ti.kernel
+def local_kernel(nsb: ti.i32, nchunk: ti.i32, xs: ti.types.ndarray(), brow: ti.types.ndarray(),
+                 bfirst: ti.types.ndarray(), sbrow: ti.types.ndarray(), sbb: ti.types.ndarray(),
+                 skip: ti.types.ndarray(), wnode: ti.types.ndarray(), wmom: ti.types.ndarray(),
+                 lrow: ti.types.ndarray(), lnext: ti.types.ndarray(), lcount_s: ti.types.ndarray(),
+                 lcount_b: ti.types.ndarray(), block: ti.i32, eps2: float, quad: ti.template(),
+                 asort: ti.types.ndarray(), grain: ti.template()):
+    """The local expansions of a walk (:func:`walk_kernel`): per super-bucket S and per bucket B of S, the
+    multipole-to-local terms of the nodes the walk put into their lists (:func:`_m2l`, summed in blocks of
+    ``block`` nodes: :func:`_m2l_blocked`), then each particle of B adds B's expansion and S's, in that
+    order, to its row of ``asort`` (:func:`_l2p`).
+
+    The walk leaves, per chunk c, the DFS rows of those nodes in its local list (block c of ``lrow`` first,
+    then the blocks linked by ``lnext``), group after group in the walk's order (S, its buckets, the next
+    super-bucket, ...), lcount_s[S] and lcount_b[B] of them per group; every list must be complete (the
+    walk's pool large enough).  The chunks, their iterations (``grain``) and the order of every sum (each
+    bucket's asort row: the walk's lists, then B's expansion, then S's) are those of the former walk that
+    summed its expansions itself, so the result does not depend on the thread count, and it is that walk's
+    bit for bit without fast math (with Taichi's fast math the two compiled codes differ at round-off:
+    <= 6e-16 of the largest force at 1e5 particles).  A kernel of its own so that ``_m2l`` is compiled
+    once: offline cache off, walk 32 s -> walk 5.8 s + this 3.3 s to compile (4,000-particle Plummer,
+    1 thread).
+    """
+    for t in range(nchunk * grain):
+        if t % grain != 0:
+            continue
+        c = t // grain
+        blk = c
+        pos = 0
+        for sb in range(c * nsb // nchunk, (c + 1) * nsb // nchunk):
+            sr = sbrow[sb]
+            slo = ti.Vector([wnode[sr, W_BOX + 0], wnode[sr, W_BOX + 1], wnode[sr, W_BOX + 2]])
+            shi = ti.Vector([wnode[sr, W_BOX + 3], wnode[sr, W_BOX + 4], wnode[sr, W_BOX + 5]])
+            scen = 0.5 * (slo + shi)
+            ns = lcount_s[sb]
+            sloc = ti.Vector([0.0 for _ in ti.static(range(L_COLS))])
+            for g in range(sbb[sb] - 1, sbb[sb + 1]):
+                # g = sbb[sb] - 1: S itself, then its buckets; one inlined M2L for both
+                row = sr
+                cnt = ns
+                if g >= sbb[sb]:
+                    row = brow[g]
+                    cnt = lcount_b[g]
+                blo = ti.Vector([wnode[row, W_BOX + 0], wnode[row, W_BOX + 1], wnode[row, W_BOX + 2]])
+                bhi = ti.Vector([wnode[row, W_BOX + 3], wnode[row, W_BOX + 4], wnode[row, W_BOX + 5]])
+                cen = 0.5 * (blo + bhi)
+                loc, blk, pos = _m2l_blocked(lrow, lnext, blk, pos, cnt, block, cen[0], cen[1], cen[2], wnode, wmom,
+                                             eps2, quad)
+                if g < sbb[sb]:
+                    sloc = loc
+                else:
+                    lo = bfirst[g]
+                    hi = lo + (skip[row] - row + 1) // 2
+                    if cnt > 0:
+                        _l2p(loc, lo, hi, cen[0], cen[1], cen[2], xs, asort)
+                    if ns > 0:
+                        _l2p(sloc, lo, hi, scen[0], scen[1], scen[2], xs, asort)
 
 
 @ti.kernel
