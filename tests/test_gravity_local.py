@@ -9,11 +9,11 @@ from tests.test_gravity_tree import _random_set, _rel_errors, _solve
 
 
 @ti.kernel
-def _expand_rows(wnode: ti.types.ndarray(), wmom: ti.types.ndarray(), lrow: ti.types.ndarray(),
-                 lnext: ti.types.ndarray(), nl: ti.i32, c: ti.types.ndarray(), xs: ti.types.ndarray(), nt: ti.i32,
-                 out: ti.types.ndarray(), quad: ti.template()):
+def _expand_rows(wnode: ti.types.ndarray(), wmom: ti.types.ndarray(), lrow: ti.types.ndarray(), nl: ti.i32,
+                 c: ti.types.ndarray(), xs: ti.types.ndarray(), nt: ti.i32, out: ti.types.ndarray(),
+                 quad: ti.template()):
     for _ in range(1):
-        loc, _blk, _pos = tree._m2l(lrow, lnext, 0, 0, nl, c[0], c[1], c[2], wnode, wmom, 0.0, quad)
+        loc = tree._m2l(ti.Vector([0.0] * tree.L_COLS), lrow, 0, nl, c[0], c[1], c[2], wnode, wmom, 0.0, quad)
         tree._l2p(loc, 0, nt, c[0], c[1], c[2], xs, out)
 
 
@@ -23,7 +23,7 @@ def _expand(src: np.ndarray, nl: int, c: np.ndarray, xs: np.ndarray, nt: int, ou
     wnode[:, tree.W_COM:tree.W_COM + 3] = src[:3, :nl].T
     wnode[:, tree.W_MASS] = src[3, :nl]
     wmom = np.ascontiguousarray(src[4:10, :nl].T)
-    _expand_rows(wnode, wmom, np.arange(nl, dtype=np.int32), np.zeros(1, dtype=np.int32), nl, c, xs, nt, out, quad)
+    _expand_rows(wnode, wmom, np.arange(nl, dtype=np.int32), nl, c, xs, nt, out, quad)
 
 
 def _node(xs: np.ndarray, ms: np.ndarray) -> np.ndarray:

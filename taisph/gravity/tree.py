@@ -800,11 +800,10 @@ L_COLS = 1 + 3 + 6 + 10 + 15 + 21     # a local expansion: P0 | A0 (3) | A1 (6) 
 
 
 @ti.func
-def _m2l(lrow: ti.template(), lnext: ti.template(), blk, pos, cnt, cx, cy, cz, wnode: ti.template(),
-         wmom: ti.template(), eps2, quad: ti.template()):
-    """Local expansion about the group centre c of the next cnt nodes (com, mass, I) of a local list, by
-    their DFS rows in the node tables ``wnode``, ``wmom``: the list's rows from position ``pos`` of its block
-    ``blk`` on (lrow[blk LBLOCK + pos], ..., the blocks linked by lnext: see :func:`_push_row`).
+def _m2l(loc, lrow: ti.template(), start, cnt, cx, cy, cz, wnode: ti.template(), wmom: ti.template(), eps2,
+         quad: ti.template()):
+    """Local expansion about the group centre c of the cnt nodes (com, mass, I) in the DFS rows
+    lrow[start:start+cnt] of the node tables ``wnode``, ``wmom``, added to ``loc`` term by term.
 
     With R = c - com, s^2 = R^2 + eps^2 and D the derivative tensors of g = 1/s (eps = 0 for kernel
     softening; for Plummer softening every formula holds with s in place of r), n = 1..5::
@@ -837,16 +836,11 @@ def _m2l(lrow: ti.template(), lnext: ti.template(), blk, pos, cnt, cx, cy, cz, w
 
     (Cartesian multipole-to-local translation as in the fast multipole method of Greengard & Rokhlin 1987
     and falcON: Dehnen 2000, ApJ 536, L39; Dehnen 2002, J. Comput. Phys. 179, 27, sec. 2.)  Returns the
-    L_COLS coefficients (P0 | A0 | A1 | A2 | A3 | A4 by sorted index tuples) summed over the rows in order,
-    and the list position after them (blk, pos).
+    L_COLS coefficients (P0 | A0 | A1 | A2 | A3 | A4 by sorted index tuples): ``loc`` plus the terms of
+    the rows, in order.
     """
-    loc = ti.Vector([0.0 for _ in ti.static(range(L_COLS))])
-    for _ in range(cnt):
-        if pos == LBLOCK:
-            blk = lnext[blk]
-            pos = 0
-        row = lrow[blk * LBLOCK + pos]
-        pos += 1
+    for e in range(start, start + cnt):
+        row = lrow[e]
         rx = cx - wnode[row, W_COM]
         ry = cy - wnode[row, W_COM + 1]
         rz = cz - wnode[row, W_COM + 2]
@@ -916,20 +910,30 @@ def _m2l(lrow: ti.template(), lnext: ti.template(), blk, pos, cnt, cx, cy, cz, w
         loc += ti.Vector([p0] + [a0[d] for d in ti.static(range(3))] + [a1[q] for q in ti.static(range(6))]
                          + [a2[q] for q in ti.static(range(10))] + [a3[q] for q in ti.static(range(15))]
                          + [a4[q] for q in ti.static(range(21))])
-    return loc, blk, pos
+    return loc
 
 
 @ti.func
 def _m2l_blocked(lrow: ti.template(), lnext: ti.template(), blk, pos, cnt, block, cx, cy, cz,
                  wnode: ti.template(), wmom: ti.template(), eps2, quad: ti.template()):
-    """:func:`_m2l` of the next cnt rows of a local list, summed in consecutive runs of ``block`` rows: each
-    run from zero, the runs added in order (the summation order of the walk's former local list of
-    ``block`` entries, summed into the expansion whenever full).  Returns the coefficients and the list
-    position after the rows."""
+    """:func:`_m2l` of the next cnt nodes of a local list, from position ``pos`` of its block ``blk`` on
+    (lrow[blk LBLOCK + pos], ..., the blocks linked by lnext: see :func:`_push_row`), summed in consecutive
+    runs of ``block`` nodes: each run from zero, the runs added in order (the summation order of the walk's
+    former local list of ``block`` entries, summed into the expansion whenever full).  A run that crosses
+    into the next block goes on there, its sum carried over.  Returns the coefficients and the list
+    position after the nodes."""
     loc = ti.Vector([0.0 for _ in ti.static(range(L_COLS))])
     for k in range((cnt + block - 1) // block):
-        part, blk, pos = _m2l(lrow, lnext, blk, pos, ti.min(block, cnt - k * block), cx, cy, cz, wnode, wmom,
-                              eps2, quad)
+        part = ti.Vector([0.0 for _ in ti.static(range(L_COLS))])
+        rem = ti.min(block, cnt - k * block)
+        while rem > 0:
+            if pos == LBLOCK:
+                blk = lnext[blk]
+                pos = 0
+            seg = ti.min(rem, LBLOCK - pos)
+            part = _m2l(part, lrow, blk * LBLOCK + pos, seg, cx, cy, cz, wnode, wmom, eps2, quad)
+            pos += seg
+            rem -= seg
         loc += part
     return loc, blk, pos
 
