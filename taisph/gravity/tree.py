@@ -1245,8 +1245,8 @@ def local_kernel(nsb: ti.i32, nchunk: ti.i32, xs: ti.types.ndarray(), brow: ti.t
     summed its expansions itself, so the result does not depend on the thread count, and it is that walk's
     bit for bit without fast math (with Taichi's fast math the two compiled codes differ at round-off:
     <= 6e-16 of the largest force at 1e5 particles).  A kernel of its own so that ``_m2l`` is compiled
-    once: offline cache off, walk 32 s -> walk 5.8 s + this 3.3 s to compile (4,000-particle Plummer,
-    1 thread).
+    once: the walk compiled in 33 s with the M2L inlined, now in 6.4 s plus 3.7 s for this kernel (offline
+    cache off; 2.1 s instead of 3.7 s at a process start with the cache; benchmarks/gravity_ab_split.py).
     """
     for t in range(nchunk * grain):
         if t % grain != 0:
