@@ -17,24 +17,25 @@
 Errors caused by input print one line (file, key, value, reason) and exit with status 2; so do
 errors of the file system (a read-only or missing output directory, a name too long).  Ctrl-C exits
 with status 130 and one line, at any moment: during start-up (imports, ``ti.init``) it is held until
-start-up is done, so that it never lands inside the import of a compiled extension.
+start-up is done, so that it never lands inside the import of a compiled extension, and one that a library
+swallows during set-up still stops the run before its first step (:mod:`taisph.interrupts`).
 
-Imports: this module imports only the standard library and :mod:`taisph.errors` at the top, so that
-``taisph --help`` and one-line errors of the argument parser are instant; each command imports what it
-needs (numpy, pydantic, h5py, and Taichi, whose import alone takes about a second) inside its function.
+Imports: this module imports only the standard library, :mod:`taisph.errors`, :mod:`taisph.interrupts` and
+the light command modules at the top, so that ``taisph --help`` and one-line errors of the argument parser
+are instant; each command imports what it needs (numpy, pydantic, h5py, and Taichi, whose import alone takes
+about a second) inside its function.
 No import here is inside a function to break a cycle.
 """
 
 from __future__ import annotations
 
 import argparse
-import signal
 import sys
-import threading
 
 from taisph.campaign import cli as campaign_cli
 from taisph.errors import TaisphError
 from taisph.evolve import cli as evolve_cli
+from taisph.interrupts import startup as _startup
 
 
 class UsageError(TaisphError):
@@ -142,38 +143,6 @@ def _add_pipeline_parsers(sub) -> None:
     g.add_argument("run_dir", metavar="RUN_DIR|SWEEP_DIR")
 
 
-class _StartupInterrupts:
-    """Hold SIGINT while the process starts (imports of compiled extensions, ``ti.init``).
-
-    Ctrl-C raised inside the import of a C extension surfaces as an ``ImportError`` ("initialization
-    failed") or a traceback from deep inside Taichi; held, it only sets a flag, and :meth:`release`
-    (called once start-up is done, and always on the way out of :func:`main`) turns it into a
-    ``KeyboardInterrupt`` that :func:`main` reports in one line with status 130.  Only where SIGINT has
-    Python's default handler (a process started in the background ignores SIGINT and keeps ignoring it).
-    """
-
-    def __init__(self) -> None:
-        self.received = False
-        self._old = None
-
-    def hold(self) -> None:
-        if threading.current_thread() is threading.main_thread() and \
-                signal.getsignal(signal.SIGINT) is signal.default_int_handler:
-            self._old = signal.signal(signal.SIGINT, self._handler)
-
-    def _handler(self, signum, frame) -> None:
-        self.received = True
-
-    def release(self, raise_held: bool = True) -> None:
-        if self._old is not None:
-            signal.signal(signal.SIGINT, self._old)
-            self._old = None
-        if self.received and raise_held:
-            self.received = False
-            raise KeyboardInterrupt
-
-
-_startup = _StartupInterrupts()
 
 
 def _init_runtime(scenario_runtime, arch: str | None, threads: int | None):
@@ -468,7 +437,7 @@ def main(argv: list[str] | None = None) -> int:
         print("taisph: interrupted", file=sys.stderr)
         return 130
     finally:
-        _startup.release(raise_held=False)
+        _startup.restore()
 
 
 def _one_line(exc: BaseException) -> str:

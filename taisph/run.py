@@ -39,6 +39,7 @@ import numpy as np
 import tomli_w
 from rich.live import Live
 
+from taisph import interrupts
 from taisph.config import Scenario, load_scenario, scenario_to_toml
 from taisph.config.loader import apply_overrides, parse_value, read_toml, validate_scenario
 from taisph.errors import ConfigError, RunDirError, StateError
@@ -495,6 +496,7 @@ class Runner:
         stop = _DeferredStop()
         try:
             with reporter, stop:
+                stop.check()   # a Ctrl-C of the set-up: stop before the first step
                 while self.next_output <= self.n_outputs and sim.step_count < max_steps:
                     t_out = self.output_time(self.next_output)
 
@@ -547,6 +549,8 @@ class _DeferredStop:
         if threading.current_thread() is threading.main_thread():
             for sig in self.SIGNALS:
                 self._old[sig] = signal.signal(sig, self._handler)
+            if interrupts.startup.take():   # a Ctrl-C of the set-up that a library swallowed (taisph.interrupts)
+                self.received = signal.SIGINT
         return self
 
     def __exit__(self, *exc) -> None:

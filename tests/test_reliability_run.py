@@ -314,6 +314,38 @@ def test_ctrl_c_during_start_up_exits_130_in_one_line(tmp_path) -> None:
         assert len([ln for ln in lines if "interrupted" in ln or "stopped at" in ln]) == 1, (delay, err)
 
 
+def test_ctrl_c_swallowed_during_set_up_still_stops_before_the_first_step(tmp_path, capsys, monkeypatch) -> None:
+    """Fault injection: a SIGINT during the set-up whose KeyboardInterrupt a library swallows (as Taichi's
+    kernel decorator does inside a bare ``except``, ``kernel_impl._inside_class``) must not be lost: the
+    run stops before its first step, status 130, one line; and SIGINT gets its old handler back."""
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)   # as a command typed at a terminal
+    fresh = Runner.fresh
+    swallowed = []
+
+    def fresh_with_a_swallowing_library(*args, **kwargs):
+        runner = fresh(*args, **kwargs)
+        try:
+            signal.raise_signal(signal.SIGINT)           # Ctrl-C now, inside a library's bare except
+            time.sleep(0.01)
+        except BaseException:  # noqa: BLE001 - the library under test swallows everything
+            swallowed.append(True)
+        return runner
+
+    monkeypatch.setattr(Runner, "fresh", staticmethod(fresh_with_a_swallowing_library))
+    try:
+        rc, lines = _main("run", str(RINGS), "--quiet", "--out", str(tmp_path / "r"),
+                          *[a for o in SMALL for a in ("--set", o)], capsys=capsys)
+        after = signal.getsignal(signal.SIGINT)
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    assert swallowed == [True]
+    assert rc == 130 and lines[-1].startswith("stopped at t = 0 s"), lines
+    assert len([ln for ln in lines if "stopped at" in ln or "interrupted" in ln]) == 1, lines
+    assert after is signal.default_int_handler
+    ckpt = tmp_path / "r" / "checkpoint.h5"
+    assert ckpt.is_file()
+
+
 # ------------------------------------------------------------------------------------------------ minor
 @pytest.mark.parametrize("override,key", [
     ("simulation.dim=true", "simulation.dim"), ("simulation.end_time=true", "simulation.end_time"),
