@@ -143,8 +143,6 @@ def _add_pipeline_parsers(sub) -> None:
     g.add_argument("run_dir", metavar="RUN_DIR|SWEEP_DIR")
 
 
-
-
 def _init_runtime(scenario_runtime, arch: str | None, threads: int | None):
     from taisph import runtime
 
