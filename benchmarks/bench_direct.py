@@ -29,10 +29,10 @@ import math
 import os
 import subprocess
 import sys
-import tempfile
 import time
 
 import numpy as np
+from git_module import module_at
 
 with contextlib.redirect_stdout(sys.stderr):      # Taichi prints its banner on stdout: keep stdout JSON
     import taichi as ti
@@ -41,20 +41,6 @@ with contextlib.redirect_stdout(sys.stderr):      # Taichi prints its banner on 
     from taisph.gravity import DirectGravity, TreeGravity
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-
-
-def _old_module(ref: str):
-    """The module ``taisph/gravity/direct.py`` as of git ``ref``, imported under a scratch name."""
-    src = subprocess.run(["git", "show", f"{ref}:taisph/gravity/direct.py"], cwd=ROOT, check=True,
-                         capture_output=True, text=True).stdout
-    d = tempfile.mkdtemp(prefix="bench_direct_")
-    path = os.path.join(d, "direct_old.py")
-    with open(path, "w") as f:
-        f.write(src)
-    spec = importlib.util.spec_from_file_location("direct_old", path)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
 
 
 def _particles(n: int, rng: np.random.Generator, cells: bool):
@@ -122,7 +108,7 @@ def main(argv=None) -> int:
         return 0
     with contextlib.redirect_stdout(sys.stderr):
         runtime.init("cpu", "f64", threads=1)
-    old = _old_module(args.old_ref)
+    old = module_at(args.old_ref, "taisph/gravity/direct.py")
     new = sys.modules[DirectGravity.__module__]
     out = {"uptime_before": subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip(),
            "threads": 1, "repeat": args.repeat, "old_ref": args.old_ref,

@@ -18,12 +18,9 @@ the old radii) relative to M and to p_c.  One JSON object to stdout and to ``--o
 
 import argparse
 import contextlib
-import importlib.util
 import json
 import os
-import subprocess
 import sys
-import tempfile
 import time
 
 import numpy as np
@@ -39,18 +36,7 @@ from taisph.parallel.sph_collision import G_SI, collision_scenario  # noqa: E402
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from bench_loop_collision import collision  # noqa: E402
-
-
-def old_module(ref: str):
-    src = subprocess.run(["git", "show", f"{ref}:taisph/setup/profiles.py"], capture_output=True, text=True,
-                         check=True).stdout
-    with tempfile.NamedTemporaryFile("w", suffix=".py", delete=False) as f:
-        f.write(src)
-    spec = importlib.util.spec_from_file_location("old_profiles", f.name)
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules["old_profiles"] = mod
-    spec.loader.exec_module(mod)
-    return mod
+from git_module import module_at  # noqa: E402
 
 
 def bodies(case: str) -> list[tuple[str, list, list]]:
@@ -81,7 +67,7 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--out", default=None)
     args = ap.parse_args()
-    old_profiles = old_module(args.old_ref)
+    old_profiles = module_at(args.old_ref, "taisph/setup/profiles.py")
     result = {"old_ref": args.old_ref, "threads": 1, "load_average_start": os.getloadavg(), "cases": {}}
     for case in args.cases.split(","):
         for name, mats, masses in bodies(case):

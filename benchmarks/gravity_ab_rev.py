@@ -10,18 +10,17 @@ error (500 targets, as gravity_ab.py), largest force difference against f657617 
 """
 
 import contextlib
-import importlib.util
 import json
 import os
-import subprocess
 import sys
-import tempfile
 import time
 
 import numpy as np
 
 REV = "f657617"
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from git_module import module_at  # noqa: E402
+
 with contextlib.redirect_stdout(sys.stderr):
     import taisph.runtime as runtime
 
@@ -30,18 +29,6 @@ with contextlib.redirect_stdout(sys.stderr):
     import taichi as ti
 
     from taisph.gravity import TreeGravity, barnes_hut, tree
-
-
-def _old_tree():
-    src = subprocess.run(["git", "show", f"{REV}:taisph/gravity/tree.py"], check=True, capture_output=True,
-                         text=True, cwd=os.path.dirname(os.path.abspath(__file__))).stdout
-    path = os.path.join(tempfile.mkdtemp(), f"tree_{REV}.py")
-    with open(path, "w") as f:
-        f.write(src)
-    spec = importlib.util.spec_from_file_location(f"tree_{REV}", path)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
 
 
 def _walk_old(old, s, acc, pot) -> None:
@@ -58,7 +45,7 @@ def _walk_old(old, s, acc, pot) -> None:
 
 def main() -> None:
     n, ics = int(float(sys.argv[1])), sys.argv[2]
-    old = _old_tree()
+    old = module_at(REV, "taisph/gravity/tree.py")
     xn, m, h, idx, a_ref = bg.tuning_particles(n, ics)
     tg = TreeGravity(n, G=1.0)
     tg.build(xn, m, h)

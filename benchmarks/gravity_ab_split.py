@@ -15,12 +15,9 @@ walk minus that of the second.
 """
 
 import contextlib
-import importlib.util
 import json
 import os
-import subprocess
 import sys
-import tempfile
 import time
 
 import numpy as np
@@ -28,6 +25,8 @@ import numpy as np
 REV = os.environ.get("REV", "83f39ad")
 COMPILE = sys.argv[1] == "--compile"
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from git_module import module_at  # noqa: E402
+
 with contextlib.redirect_stdout(sys.stderr):
     import taisph.runtime as runtime
 
@@ -39,18 +38,6 @@ with contextlib.redirect_stdout(sys.stderr):
     if os.environ.get("FASTMATH") == "0":
         ti.lang.impl.current_cfg().fast_math = False
     from taisph.gravity import TreeGravity, barnes_hut, tree
-
-
-def _old_tree():
-    src = subprocess.run(["git", "show", f"{REV}:taisph/gravity/tree.py"], check=True, capture_output=True,
-                         text=True, cwd=os.path.dirname(os.path.abspath(__file__))).stdout
-    path = os.path.join(tempfile.gettempdir(), f"tree_{REV}.py")     # a fixed path: the offline cache can hit
-    with open(path, "w") as f:
-        f.write(src)
-    spec = importlib.util.spec_from_file_location(f"tree_{REV}", path)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
 
 
 def _walk_old(old, s, llist, acc, pot) -> None:
@@ -83,7 +70,7 @@ def compile_time(which: str) -> None:
     tree.scatter_kernel(tg._n, tg._ms, tg._perm, tg.G, tg._asort, acc, pot, tg._eblock, tg._energy)  # compiled
     parts: dict = {}
     if which == "old":
-        old = _old_tree()
+        old = module_at(REV, "taisph/gravity/tree.py", stable=True)
         llist = ti.ndarray(ti.f64, shape=(tree.M_COLS, tg._nchunk * tg._lcap))
 
         def walk():
@@ -108,7 +95,7 @@ def compile_time(which: str) -> None:
 
 def main() -> None:
     n, ics = int(float(sys.argv[1])), sys.argv[2]
-    old = _old_tree()
+    old = module_at(REV, "taisph/gravity/tree.py", stable=True)
     log: dict = {}
     _timed("local_kernel", log)
     xn, m, h, idx, a_ref = bg.tuning_particles(n, ics)
