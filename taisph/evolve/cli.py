@@ -97,7 +97,7 @@ def engine_shape(workers: int | None, threads: int | None, sph_systems: int, ext
     cores = cores or os.cpu_count() or 1
     if workers is None:
         fit = cores // threads if threads else cores      # workers that the cores hold at the asked threads
-        workers = 2 if external else max(1, min(sph_systems, fit))
+        workers = max(1, min(sph_systems, fit))    # (an external scheduler's own workers: not started here)
     if threads is None:
         threads = 1 if external else max(1, cores // workers)
     return workers, threads
