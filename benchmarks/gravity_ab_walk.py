@@ -1,0 +1,81 @@
+"""A/B timing of this checkout's TreeGravity walk against main's walk and local kernels, in one process.
+
+    PYTHONPATH=. python benchmarks/gravity_ab_walk.py N ICS
+
+main's ``taisph/gravity/tree.py`` (REV, default ``main``) is loaded beside this checkout's (git_module.module_at);
+both walks run on the same tree (built by this checkout: the build is main's), alternated REP times (default 7,
+the first dropped), 1 thread (THREADS).  One JSON line per version: min and median process CPU time of a walk
+(walk + local + scatter kernels), RMS relative force error (500 targets, as gravity_ab.py), the largest
+acceleration and potential differences against REV relative to the largest, and whether they are bit-identical.
+"""
+
+import contextlib
+import json
+import os
+import sys
+import time
+
+import numpy as np
+
+REV = os.environ.get("REV", "main")
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from git_module import module_at  # noqa: E402
+
+with contextlib.redirect_stdout(sys.stderr):
+    import taisph.runtime as runtime
+
+    runtime.init("cpu", "f64", threads=int(os.environ.get("THREADS", "1")))
+    import bench_gravity as bg
+
+    from taisph.gravity import TreeGravity, barnes_hut, tree
+
+
+def _walk_old(old, s, acc, pot) -> None:
+    """REV's TreeGravity.walk (its walk_kernel signature: no record scratch) on the tree arrays of s."""
+    n = s._n
+    old.walk_kernel(n, s._nsb, s._nchunk, s._mcap, s._pcap, s._xs, s._ms, s._hs, s._brow, s._bfirst, s._sbrow,
+                    s._sbb, s._pend, s._qcap, s.group_size, barnes_hut.PEND_RADIUS, s._skip, s._lo_row, s._wnode,
+                    s._wmom, s._mlist, s._plist, s._pidx, s._slist, s._sidx, max(int(s.sub_size), 1), s._lrow,
+                    s._lnext, s._lpool, s._lcount_s, s._lcount_b, s.theta_local, s.leaf_size, s.eps ** 2, s.mode,
+                    s.quadrupole, s._asort, s._stats, tree.CPU_GRAIN)
+    old.local_kernel(s._nsb, s._nchunk, s._xs, s._brow, s._bfirst, s._sbrow, s._sbb, s._skip, s._wnode, s._wmom,
+                     s._lrow, s._lnext, s._lcount_s, s._lcount_b, s._lcap, s.eps ** 2, s.quadrupole, s._asort,
+                     tree.CPU_GRAIN)
+    old.scatter_kernel(n, s._ms, s._perm, s.G, s._asort, acc, pot, s._eblock, s._energy)
+
+
+def main() -> None:
+    n, ics = int(float(sys.argv[1])), sys.argv[2]
+    old = module_at(REV, "taisph/gravity/tree.py")
+    xn, m, h, idx, a_ref = bg.tuning_particles(n, ics)
+    tg = TreeGravity(n, G=1.0)
+    tg.build(xn, m, h)
+    tg.walk(np.zeros((n, 3)), np.zeros(n))           # grows the local store to the walk's need
+    runs = (REV, "new")
+    times: dict = {k: [] for k in runs}
+    out: dict = {}
+    for _ in range(int(os.environ.get("REP", "7"))):
+        for k in runs:
+            acc, pot = np.zeros((n, 3)), np.zeros(n)
+            c0 = time.process_time()
+            if k == "new":
+                tg.walk(acc, pot)
+            else:
+                _walk_old(old, tg, acc, pot)
+            times[k].append(time.process_time() - c0)
+            out[k] = (acc, pot, tg.interactions(), tg.softened_pairs(), tg.local_interactions())
+    a0, p0 = out[REV][0], out[REV][1]
+    for k in runs:
+        t = sorted(times[k][1:] or times[k])
+        acc, pot, inter, soft, loc = out[k]
+        print(json.dumps({"cfg": k, "N": n, "ics": ics, "cpu_min": round(t[0], 4), "cpu_med": round(t[len(t) // 2], 4),
+                          "err": float(f"{bg._rms_rel(acc[idx], a_ref):.4g}"),
+                          "maxdiff_a": float(f"{np.abs(acc - a0).max() / np.abs(a0).max():.3g}"),
+                          "maxdiff_phi": float(f"{np.abs(pot - p0).max() / np.abs(p0).max():.3g}"),
+                          "identical": bool(np.array_equal(acc, a0) and np.array_equal(pot, p0)),
+                          "int_per_p": [round(v / n) for v in inter], "soft_per_p": round(soft / n),
+                          "local": loc, "load": os.getloadavg()[0]}), flush=True)
+
+
+if __name__ == "__main__":
+    main()
