@@ -11,19 +11,23 @@ from tests.test_gravity_tree import _random_set, _rel_errors, _solve
 @ti.kernel
 def _expand_rows(wnode: ti.types.ndarray(), wmom: ti.types.ndarray(), lrow: ti.types.ndarray(), nl: ti.i32,
                  c: ti.types.ndarray(), xs: ti.types.ndarray(), nt: ti.i32, out: ti.types.ndarray(),
-                 quad: ti.template()):
+                 quad: ti.template(), traceless: ti.template()):
     for _ in range(1):
-        loc = tree._m2l(ti.Vector([0.0] * tree.L_COLS), lrow, 0, nl, c[0], c[1], c[2], wnode, wmom, 0.0, quad)
+        loc = tree._m2l(ti.Vector([0.0] * tree.L_COLS), lrow, 0, nl, c[0], c[1], c[2], wnode, wmom, 0.0, quad,
+                        traceless)
         tree._l2p(loc, 0, nt, c[0], c[1], c[2], xs, out)
 
 
-def _expand(src: np.ndarray, nl: int, c: np.ndarray, xs: np.ndarray, nt: int, out: np.ndarray, quad: bool) -> None:
-    """Local expansion about c of the nl nodes src[:, :nl] (local-list columns, see _node), evaluated at xs."""
+def _expand(src: np.ndarray, nl: int, c: np.ndarray, xs: np.ndarray, nt: int, out: np.ndarray, quad: bool,
+            traceless: bool = True) -> None:
+    """Local expansion about c of the nl nodes src[:, :nl] (local-list columns, see _node), evaluated at xs;
+    ``traceless``: only the independent components summed (eps = 0, as the solver does without Plummer
+    softening), else all of them."""
     wnode = np.zeros((nl, tree.W_COLS))
     wnode[:, tree.W_COM:tree.W_COM + 3] = src[:3, :nl].T
     wnode[:, tree.W_MASS] = src[3, :nl]
     wmom = np.ascontiguousarray(src[4:10, :nl].T)
-    _expand_rows(wnode, wmom, np.arange(nl, dtype=np.int32), nl, c, xs, nt, out, quad)
+    _expand_rows(wnode, wmom, np.arange(nl, dtype=np.int32), nl, c, xs, nt, out, quad, traceless)
 
 
 def _node(xs: np.ndarray, ms: np.ndarray) -> np.ndarray:
@@ -40,7 +44,7 @@ def _direct(t: np.ndarray, s: np.ndarray, ms: np.ndarray) -> tuple[np.ndarray, n
     return -(ms[None, :, None] * r / rr[..., None] ** 3).sum(1), -(ms / rr).sum(1)
 
 
-def _le_errors(dist: float, rs: float, rt: float, quad: bool = True) -> tuple[float, float]:
+def _le_errors(dist: float, rs: float, rt: float, quad: bool = True, traceless: bool = True) -> tuple[float, float]:
     """RMS relative error of acceleration and potential of one node's local expansion at 20 targets
     (radius rt about the expansion centre, the origin) from 40 sources (radius rs, at distance dist): the
     sources are +-pairs about their com, so the node's odd moments vanish."""
@@ -53,31 +57,54 @@ def _le_errors(dist: float, rs: float, rt: float, quad: bool = True) -> tuple[fl
     t = rng.normal(size=(20, 3))
     t = rt * t / np.linalg.norm(t, axis=1)[:, None] * rng.uniform(0.2, 1.0, (20, 1))
     out = np.zeros((20, 4))
-    _expand(_node(s, ms)[:, None].copy(), 1, np.zeros(3), t, 20, out, quad)
+    _expand(_node(s, ms)[:, None].copy(), 1, np.zeros(3), t, 20, out, quad, traceless)
     a, p = _direct(t, s, ms)
     ea = np.sqrt(np.mean(np.sum((out[:, :3] - a) ** 2, axis=1)) / np.mean(np.sum(a ** 2, axis=1)))
     ep = np.sqrt(np.mean((out[:, 3] - p) ** 2) / np.mean(p ** 2))
     return float(ea), float(ep)
 
 
-def test_local_expansion_orders():
+@pytest.mark.parametrize("traceless", [True, False])
+def test_local_expansion_orders(traceless):
     """Against direct sums, halving |R|/r: a point source, targets spread (radius 1): the acceleration error
     falls as (r/d)^5 and the potential error as (r/d)^6 (the monopole's acceleration is expanded to fourth
     order in y); a spread source (even moments only), point target: the source's hexadecapole leaves
     (r/d)^4; a small source (radius 0.3), spread targets: (r/d)^5 again (the quadrupole's acceleration to
     second order in y: without that term the (r_s/d)^2 (r_t/d)^2 error gives a ratio 2^4.4); both spread:
-    (r/d)^4; without the quadrupole the (r/d)^2 term is back."""
+    (r/d)^4; without the quadrupole the (r/d)^2 term is back.  The same with all components summed and with
+    the independent ones of the traceless coefficients only."""
     for rs, rt, qa, qp in ((1e-9, 1.0, 5, 6), (1.0, 1e-9, 4, 4), (0.3, 1.0, 5, 5), (1.0, 1.0, 4, 4)):
-        e1 = _le_errors(10.0, rs, rt)
-        e2 = _le_errors(20.0, rs, rt)
+        e1 = _le_errors(10.0, rs, rt, traceless=traceless)
+        e2 = _le_errors(20.0, rs, rt, traceless=traceless)
         lo = 4.75 if (rs, qa) == (0.3, 5) else qa - 0.4
         assert 2.0 ** lo < e1[0] / e2[0] < 2.0 ** (qa + 0.6), (rs, rt, e1, e2)
         assert 2.0 ** (qp - 0.4) < e1[1] / e2[1] < 2.0 ** (qp + 0.6), (rs, rt, e1, e2)
-    ea, ep = _le_errors(10.0, 1.0, 1.0)
+    ea, ep = _le_errors(10.0, 1.0, 1.0, traceless=traceless)
     assert ea < 1e-4 and ep < 1e-5
-    mono = _le_errors(10.0, 1.0, 1e-9, quad=False)
-    e2 = _le_errors(20.0, 1.0, 1e-9, quad=False)
-    assert 2.0 ** 1.6 < mono[0] / e2[0] < 2.0 ** 2.6 and mono[0] > 10 * _le_errors(10.0, 1.0, 1e-9)[0]
+    mono = _le_errors(10.0, 1.0, 1e-9, quad=False, traceless=traceless)
+    e2 = _le_errors(20.0, 1.0, 1e-9, quad=False, traceless=traceless)
+    assert 2.0 ** 1.6 < mono[0] / e2[0] < 2.0 ** 2.6 and mono[0] > 10 * _le_errors(10.0, 1.0, 1e-9,
+                                                                                 traceless=traceless)[0]
+
+
+@pytest.mark.parametrize("quad", [True, False])
+def test_traceless_expansion_equals_the_full_one(rng, quad):
+    """eps = 0: the expansion summed by the independent components of its traceless coefficients (the
+    others from the trace) is the full one to round-off: 50 nodes around the centre at distances 3-10 (the
+    local terms of a group of radius ~1), 30 targets within radius 1; the sums of 50 terms of both differ
+    by a few ulp of the largest term, <= 1e-13 of the largest value."""
+    nl = 50
+    direction = rng.normal(size=(nl, 3))
+    com = direction / np.linalg.norm(direction, axis=1)[:, None] * rng.uniform(3.0, 10.0, (nl, 1))
+    src = np.zeros((10, nl))
+    for k in range(nl):
+        src[:, k] = _node(com[k] + 0.3 * rng.normal(size=(5, 3)), rng.uniform(0.5, 2.0, 5))
+    xs = rng.uniform(-0.6, 0.6, (30, 3))
+    full, fast = np.zeros((30, 4)), np.zeros((30, 4))
+    _expand(src, nl, np.zeros(3), xs, 30, full, quad, traceless=False)
+    _expand(src, nl, np.zeros(3), xs, 30, fast, quad, traceless=True)
+    assert np.abs(fast[:, :3] - full[:, :3]).max() <= 1e-13 * np.abs(full[:, :3]).max()
+    assert np.abs(fast[:, 3] - full[:, 3]).max() <= 1e-13 * np.abs(full[:, 3]).max()
 
 
 def test_local_expansion_exact_for_a_point_mass_at_the_centre():

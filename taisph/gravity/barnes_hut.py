@@ -317,7 +317,8 @@ class TreeGravity:
         if n_local.any():
             tree.local_kernel(self._nsb, self._nchunk, self._xs, self._brow, self._bfirst, self._sbrow, self._sbb,
                               self._skip, self._wnode, self._wmom, self._lrow, self._lnext, self._lcount_s,
-                              self._lcount_b, self._lcap, self.eps ** 2, self.quadrupole, self._asort, grain)
+                              self._lcount_b, self._lcap, self.eps ** 2, self.quadrupole, self._asort, grain,
+                              self.eps == 0.0)
         tree.scatter_kernel(n, self._ms, self._perm, self.G, self._asort, acc, pot, self._eblock, self._energy)
 
     def interactions(self) -> tuple[int, int]:

@@ -794,6 +794,36 @@ def _d5_terms(t: tuple) -> tuple:
 
 
 _D5 = tuple(_d5_terms(t) for t in SYM5)
+_D3_ANY = tuple(any(d) for d in _D3)
+_D4_ANY = tuple(any(d) for d in _D4)
+_D5_Y3 = tuple(tuple(_S3[tuple(sorted(tp))] for tp in d[0]) for d in _D5)   # y3 slots of the delta-R-R-R terms
+# For the delta pattern j of _D4 (the delta of two of the four indices), the pair slot of the other two.
+_D4_Y2 = tuple(tuple(_S2[tuple(sorted((t[p], t[q])))] for p, q in ((0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3)))
+               for t in SYM4)
+
+
+def _traceless_derived(sym: tuple, index: dict) -> tuple:
+    """For a symmetric traceless tensor stored by the sorted index tuples ``sym``: (slot, slot of t - zz + xx,
+    slot of t - zz + yy) for every tuple t with two or more z indices, ordered so that each one's two sources
+    come before it (T_..zz = -(T_..xx + T_..yy)); the 2n + 1 tuples with at most one z are independent."""
+    out = []
+    for k, t in sorted(enumerate(sym), key=lambda kt: kt[1].count(2)):
+        if t.count(2) >= 2:
+            rest = list(t)
+            rest.remove(2)
+            rest.remove(2)
+            out.append((k, index[tuple(sorted(rest + [0, 0]))], index[tuple(sorted(rest + [1, 1]))]))
+    return tuple(out)
+
+
+_FREE2 = tuple(t.count(2) < 2 for t in SYM2)    # the components computed when the tensors are traceless
+_FREE3 = tuple(t.count(2) < 2 for t in SYM3)
+_FREE4 = tuple(t.count(2) < 2 for t in SYM4)
+_FREE5 = tuple(t.count(2) < 2 for t in SYM5)
+_TL2 = _traceless_derived(SYM2, _S2)
+_TL3 = _traceless_derived(SYM3, _S3)
+_TL4 = _traceless_derived(SYM4, _S4)
+_TL5 = _traceless_derived(SYM5, _S5)
 _DELTA = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
 _PAIR = tuple(tuple(_S2[tuple(sorted((a, b)))] for b in range(3)) for a in range(3))
 L_COLS = 1 + 3 + 6 + 10 + 15 + 21     # a local expansion: P0 | A0 (3) | A1 (6) | A2 (10) | A3 (15) | A4 (21)
@@ -801,7 +831,7 @@ L_COLS = 1 + 3 + 6 + 10 + 15 + 21     # a local expansion: P0 | A0 (3) | A1 (6) 
 
 @ti.func
 def _m2l(loc, lrow: ti.template(), start, cnt, cx, cy, cz, wnode: ti.template(), wmom: ti.template(), eps2,
-         quad: ti.template()):
+         quad: ti.template(), traceless: ti.template()):
     """Local expansion about the group centre c of the cnt nodes (com, mass, I) in the DFS rows
     lrow[start:start+cnt] of the node tables ``wnode``, ``wmom``, added to ``loc`` term by term.
 
@@ -838,6 +868,14 @@ def _m2l(loc, lrow: ti.template(), start, cnt, cx, cy, cz, wnode: ti.template(),
     and falcON: Dehnen 2000, ApJ 536, L39; Dehnen 2002, J. Comput. Phys. 179, 27, sec. 2.)  Returns the
     L_COLS coefficients (P0 | A0 | A1 | A2 | A3 | A4 by sorted index tuples): ``loc`` plus the terms of
     the rows, in order.
+
+    ``traceless`` (eps = 0 only): 1/r is harmonic away from r = 0, so every D^(n) with n >= 2 is traceless
+    in any two indices (D_ij: 3 R^2/r^5 - 3/r^3 = 0), and so are A1 ... A4 (the moments contract other
+    indices).  A symmetric traceless tensor of rank n has 2n + 1 independent components, those with at
+    most one z index (``_FREE2`` ...); the loop sums only these (36 of the 56 coefficients, fewer
+    accumulators and operations per term) and the others follow from the sums, T_..zz = -(T_..xx + T_..yy)
+    (``_TL2`` ...): the same expansion to round-off.  With Plummer softening (s^2 = r^2 + eps^2) the D
+    tensors are not traceless and all components are summed.
     """
     for e in range(start, start + cnt):
         row = lrow[e]
@@ -853,34 +891,64 @@ def _m2l(loc, lrow: ti.template(), start, cnt, cx, cy, cz, wnode: ti.template(),
         j7 = j5 * inv2
         j9 = j7 * inv2
         m3 = mass * j3
-        m5 = mass * j5
-        m7 = mass * j7
-        m9 = mass * j9
+        c5 = 3.0 * mass * j5             # the coefficients of D^(n) (times the mass), see the docstring
+        c7 = 15.0 * mass * j7
+        c9 = 105.0 * mass * j9
+        c11 = 945.0 * mass * j9 * inv2
+        # the monomials of R by sorted index tuples, each one product from the rank below
+        y2 = ti.Vector([r[SYM2[k][0]] * r[SYM2[k][1]] for k in ti.static(range(6))])
+        y3 = ti.Vector([y2[_S2[SYM3[k][:2]]] * r[SYM3[k][2]] for k in ti.static(range(10))])
+        y4 = ti.Vector([y3[_S3[SYM4[k][:3]]] * r[SYM4[k][3]] for k in ti.static(range(15))])
+        y5 = ti.Vector([y4[_S4[SYM5[k][:4]]] * r[SYM5[k][4]] for k in ti.static(range(21))])
         p0 = -mass * inv
         a0 = -m3 * r
-        a1 = ti.Vector([3.0 * m5 * r[SYM2[k][0]] * r[SYM2[k][1]] - _E2[k] * m3 for k in ti.static(range(6))])
-        a2 = ti.Vector([-15.0 * m7 * r[SYM3[k][0]] * r[SYM3[k][1]] * r[SYM3[k][2]]
-                        + 3.0 * m5 * (_D3[k][0] * r[SYM3[k][0]] + _D3[k][1] * r[SYM3[k][1]]
-                                      + _D3[k][2] * r[SYM3[k][2]])
-                        for k in ti.static(range(10))])
-        a3 = ti.Vector([105.0 * m9 * r[SYM4[k][0]] * r[SYM4[k][1]] * r[SYM4[k][2]] * r[SYM4[k][3]]
-                        - 15.0 * m7 * (_D4[k][0] * r[SYM4[k][0]] * r[SYM4[k][1]]
-                                       + _D4[k][1] * r[SYM4[k][0]] * r[SYM4[k][2]]
-                                       + _D4[k][2] * r[SYM4[k][0]] * r[SYM4[k][3]]
-                                       + _D4[k][3] * r[SYM4[k][1]] * r[SYM4[k][2]]
-                                       + _D4[k][4] * r[SYM4[k][1]] * r[SYM4[k][3]]
-                                       + _D4[k][5] * r[SYM4[k][2]] * r[SYM4[k][3]])
-                        + 3.0 * m5 * _DD4[k]
-                        for k in ti.static(range(15))])
-        m11 = m9 * inv2
+        # Only the terms whose Kronecker deltas hold are written (ti.static): the compiler keeps x * 0.0.
+        a1 = ti.Vector([0.0 for _ in ti.static(range(6))])
+        for k in ti.static(range(6)):
+            if ti.static(not traceless or _FREE2[k]):
+                v = c5 * y2[k]
+                if ti.static(_E2[k] != 0.0):
+                    v -= m3
+                a1[k] = v
+        a2 = ti.Vector([0.0 for _ in ti.static(range(10))])
+        for k in ti.static(range(10)):
+            if ti.static(not traceless or _FREE3[k]):
+                v = -c7 * y3[k]
+                if ti.static(_D3_ANY[k]):
+                    s = 0.0
+                    for j in ti.static(range(3)):
+                        if ti.static(_D3[k][j] != 0.0):
+                            s += r[SYM3[k][j]]
+                    v += c5 * s
+                a2[k] = v
+        a3 = ti.Vector([0.0 for _ in ti.static(range(15))])
+        for k in ti.static(range(15)):
+            if ti.static(not traceless or _FREE4[k]):
+                v = c9 * y4[k]
+                if ti.static(_D4_ANY[k]):
+                    s = 0.0
+                    for j in ti.static(range(6)):
+                        if ti.static(_D4[k][j] != 0.0):
+                            s += y2[_D4_Y2[k][j]]
+                    v -= c7 * s
+                if ti.static(_DD4[k] != 0.0):
+                    v += c5 * _DD4[k]
+                a3[k] = v
         a4 = ti.Vector([0.0 for _ in ti.static(range(21))])
         for k in ti.static(range(21)):
-            v = -945.0 * m11 * r[SYM5[k][0]] * r[SYM5[k][1]] * r[SYM5[k][2]] * r[SYM5[k][3]] * r[SYM5[k][4]]
-            for tp in ti.static(_D5[k][0]):
-                v += 105.0 * m9 * r[tp[0]] * r[tp[1]] * r[tp[2]]
-            for z in ti.static(_D5[k][1]):
-                v -= 15.0 * m7 * r[z]
-            a4[k] = v
+            if ti.static(not traceless or _FREE5[k]):
+                v = -c11 * y5[k]
+                if ti.static(_D5_Y3[k] != ()):
+                    s = 0.0
+                    for q in ti.static(_D5_Y3[k]):
+                        s += y3[q]
+                    v += c9 * s
+                if ti.static(_D5[k][1] != ()):
+                    s = 0.0
+                    for z in ti.static(_D5[k][1]):
+                        s += r[z]
+                    v -= c7 * s
+                a4[k] = v
         if ti.static(quad):
             mom = ti.Vector([wmom[row, q] for q in ti.static(range(6))])
             ir = ti.Vector([mom[0] * rx + mom[3] * ry + mom[4] * rz, mom[3] * rx + mom[1] * ry + mom[5] * rz,
@@ -889,33 +957,68 @@ def _m2l(loc, lrow: ti.template(), start, cnt, cx, cy, cz, wnode: ti.template(),
             tr = mom[0] + mom[1] + mom[2]
             p0 += 0.5 * (tr * j3 - 3.0 * rir * j5)
             a0 += j5 * ((1.5 * tr - 7.5 * rir * inv2) * r + 3.0 * ir)
-            a1 += ti.Vector([52.5 * rir * j9 * r[SYM2[k][0]] * r[SYM2[k][1]]
-                             - 7.5 * j7 * (2.0 * r[SYM2[k][0]] * ir[SYM2[k][1]] + 2.0 * r[SYM2[k][1]] * ir[SYM2[k][0]]
-                                           + tr * r[SYM2[k][0]] * r[SYM2[k][1]] + _E2[k] * rir)
-                             + 1.5 * j5 * (2.0 * mom[k] + _E2[k] * tr)
-                             for k in ti.static(range(6))])
-            j11 = j9 * inv2
+            q5 = 1.5 * j5
+            q7 = -7.5 * j7
+            q9 = 52.5 * j9
+            q9r = q9 * rir
+            q11r = -472.5 * j9 * inv2 * rir
+            # tm[p] = tr delta_ab + 2 I_ab for the pair slot p = (a, b)
+            tm = ti.Vector([2.0 * mom[p] + tr if ti.static(_E2[p] != 0.0) else 2.0 * mom[p]
+                            for p in ti.static(range(6))])
+            for k in ti.static(range(6)):
+                if ti.static(not traceless or _FREE2[k]):
+                    a, b = ti.static(SYM2[k][0], SYM2[k][1])
+                    s7 = 2.0 * r[a] * ir[b] + 2.0 * r[b] * ir[a] + tr * y2[k]
+                    if ti.static(_E2[k] != 0.0):
+                        s7 += rir
+                    a1[k] += q9r * y2[k] + q7 * s7 + q5 * tm[k]
             for k in ti.static(range(10)):
-                # 1/2 I_jk D_jkilm for (i, l, m) = SYM3[k], per unit of the moments (see the docstring)
-                i, l, mm = ti.static(SYM3[k][0], SYM3[k][1], SYM3[k][2])
-                t0 = -472.5 * j11 * rir * r[i] * r[l] * r[mm]
-                t1 = 52.5 * j9 * (tr * r[i] * r[l] * r[mm]
-                                  + 2.0 * (ir[i] * r[l] * r[mm] + ir[l] * r[i] * r[mm] + ir[mm] * r[i] * r[l])
-                                  + rir * (_DELTA[i][l] * r[mm] + _DELTA[i][mm] * r[l] + _DELTA[l][mm] * r[i]))
-                t2 = -7.5 * j7 * (2.0 * (ir[i] * _DELTA[l][mm] + ir[l] * _DELTA[i][mm] + ir[mm] * _DELTA[i][l])
-                                  + (tr * _DELTA[l][mm] + 2.0 * mom[_PAIR[l][mm]]) * r[i]
-                                  + (tr * _DELTA[i][mm] + 2.0 * mom[_PAIR[i][mm]]) * r[l]
-                                  + (tr * _DELTA[i][l] + 2.0 * mom[_PAIR[i][l]]) * r[mm])
-                a2[k] += t0 + t1 + t2
+                if ti.static(not traceless or _FREE3[k]):
+                    # 1/2 I_jk D_jkilm for (i, l, m) = SYM3[k], per unit of the moments (see the docstring)
+                    i, l, mm = ti.static(SYM3[k][0], SYM3[k][1], SYM3[k][2])
+                    s9 = tr * y3[k] + 2.0 * (ir[i] * y2[_PAIR[l][mm]] + ir[l] * y2[_PAIR[i][mm]]
+                                             + ir[mm] * y2[_PAIR[i][l]])
+                    if ti.static(i == l or i == mm or l == mm):
+                        sd = 0.0
+                        if ti.static(i == l):
+                            sd += r[mm]
+                        if ti.static(i == mm):
+                            sd += r[l]
+                        if ti.static(l == mm):
+                            sd += r[i]
+                        s9 += rir * sd
+                    s7 = tm[_PAIR[l][mm]] * r[i] + tm[_PAIR[i][mm]] * r[l] + tm[_PAIR[i][l]] * r[mm]
+                    if ti.static(i == l or i == mm or l == mm):
+                        si = 0.0
+                        if ti.static(l == mm):
+                            si += ir[i]
+                        if ti.static(i == mm):
+                            si += ir[l]
+                        if ti.static(i == l):
+                            si += ir[mm]
+                        s7 += 2.0 * si
+                    a2[k] += q11r * y3[k] + q9 * s9 + q7 * s7
         loc += ti.Vector([p0] + [a0[d] for d in ti.static(range(3))] + [a1[q] for q in ti.static(range(6))]
                          + [a2[q] for q in ti.static(range(10))] + [a3[q] for q in ti.static(range(15))]
                          + [a4[q] for q in ti.static(range(21))])
+    if ti.static(traceless):
+        # eps = 0: the D tensors of 1/r are traceless, so are A1 ... A4 and their sums over the nodes; the
+        # loop summed the 2n + 1 components with at most one z index (the others stay 0 there), the rest
+        # follow from the trace: T_..zz = -(T_..xx + T_..yy)
+        for k, kx, ky in ti.static(_TL2):
+            loc[4 + k] = -(loc[4 + kx] + loc[4 + ky])
+        for k, kx, ky in ti.static(_TL3):
+            loc[10 + k] = -(loc[10 + kx] + loc[10 + ky])
+        for k, kx, ky in ti.static(_TL4):
+            loc[20 + k] = -(loc[20 + kx] + loc[20 + ky])
+        for k, kx, ky in ti.static(_TL5):
+            loc[35 + k] = -(loc[35 + kx] + loc[35 + ky])
     return loc
 
 
 @ti.func
 def _m2l_blocked(lrow: ti.template(), lnext: ti.template(), blk, pos, cnt, block, cx, cy, cz,
-                 wnode: ti.template(), wmom: ti.template(), eps2, quad: ti.template()):
+                 wnode: ti.template(), wmom: ti.template(), eps2, quad: ti.template(), traceless: ti.template()):
     """:func:`_m2l` of the next cnt nodes of a local list, from position ``pos`` of its block ``blk`` on
     (lrow[blk LBLOCK + pos], ..., the blocks linked by lnext: see :func:`_push_row`), summed in consecutive
     runs of ``block`` nodes: each run from zero, the runs added in order (the summation order of the walk's
@@ -931,7 +1034,7 @@ def _m2l_blocked(lrow: ti.template(), lnext: ti.template(), blk, pos, cnt, block
                 blk = lnext[blk]
                 pos = 0
             seg = ti.min(rem, LBLOCK - pos)
-            part = _m2l(part, lrow, blk * LBLOCK + pos, seg, cx, cy, cz, wnode, wmom, eps2, quad)
+            part = _m2l(part, lrow, blk * LBLOCK + pos, seg, cx, cy, cz, wnode, wmom, eps2, quad, traceless)
             pos += seg
             rem -= seg
         loc += part
@@ -1231,7 +1334,7 @@ def local_kernel(nsb: ti.i32, nchunk: ti.i32, xs: ti.types.ndarray(), brow: ti.t
                  skip: ti.types.ndarray(), wnode: ti.types.ndarray(), wmom: ti.types.ndarray(),
                  lrow: ti.types.ndarray(), lnext: ti.types.ndarray(), lcount_s: ti.types.ndarray(),
                  lcount_b: ti.types.ndarray(), block: ti.i32, eps2: float, quad: ti.template(),
-                 asort: ti.types.ndarray(), grain: ti.template()):
+                 asort: ti.types.ndarray(), grain: ti.template(), traceless: ti.template()):
     """The local expansions of a walk (:func:`walk_kernel`): per super-bucket S and per bucket B of S, the
     multipole-to-local terms of the nodes the walk put into their lists (:func:`_m2l`, summed in blocks of
     ``block`` nodes: :func:`_m2l_blocked`), then each particle of B adds B's expansion and S's, in that
@@ -1242,9 +1345,10 @@ def local_kernel(nsb: ti.i32, nchunk: ti.i32, xs: ti.types.ndarray(), brow: ti.t
     super-bucket, ...), lcount_s[S] and lcount_b[B] of them per group; every list must be complete (the
     walk's pool large enough).  The chunks, their iterations (``grain``) and the order of every sum (each
     bucket's asort row: the walk's lists, then B's expansion, then S's) are those of the former walk that
-    summed its expansions itself, so the result does not depend on the thread count, and it is that walk's
-    bit for bit without fast math (with Taichi's fast math the two compiled codes differ at round-off:
-    <= 6e-16 of the largest force at 1e5 particles).  A kernel of its own so that ``_m2l`` is compiled
+    summed its expansions itself, so the result does not depend on the thread count.  ``traceless``
+    (eps = 0): the M2L sums only the independent components of the traceless coefficients (see
+    :func:`_m2l`; equal to the full sums to round-off, <= 5e-16 of the largest force at 1e5 particles, so
+    no longer the former walk's bits without fast math).  A kernel of its own so that ``_m2l`` is compiled
     once: the walk compiled in 33 s with the M2L inlined, now in 6.4 s plus 3.7 s for this kernel (offline
     cache off; 2.1 s instead of 3.7 s at a process start with the cache; benchmarks/gravity_ab_split.py).
     """
@@ -1272,7 +1376,7 @@ def local_kernel(nsb: ti.i32, nchunk: ti.i32, xs: ti.types.ndarray(), brow: ti.t
                 bhi = ti.Vector([wnode[row, W_BOX + 3], wnode[row, W_BOX + 4], wnode[row, W_BOX + 5]])
                 cen = 0.5 * (blo + bhi)
                 loc, blk, pos = _m2l_blocked(lrow, lnext, blk, pos, cnt, block, cen[0], cen[1], cen[2], wnode, wmom,
-                                             eps2, quad)
+                                             eps2, quad, traceless)
                 if g < sbb[sb]:
                     sloc = loc
                 else:
