@@ -1003,8 +1003,8 @@ def _m2l(loc, lrow: ti.template(), start, cnt, cx, cy, cz, wnode: ti.template(),
                          + [a4[q] for q in ti.static(range(21))])
     if ti.static(traceless):
         # eps = 0: the D tensors of 1/r are traceless, so are A1 ... A4 and their sums over the nodes; the
-        # loop summed the 2n + 1 components with at most one z index (the others stay 0 there), the rest
-        # follow from the trace: T_..zz = -(T_..xx + T_..yy)
+        # loop summed the 2n + 1 components with at most one z index (the others are not summed there), the
+        # rest follow from the trace: T_..zz = -(T_..xx + T_..yy)
         for k, kx, ky in ti.static(_TL2):
             loc[4 + k] = -(loc[4 + kx] + loc[4 + ky])
         for k, kx, ky in ti.static(_TL3):
