@@ -43,7 +43,7 @@ tensorial correction, the artificial stress and XSPH are compile-time switches o
 without them carries none of their code), as is the artificial-stress exponent n (n = 4 is two squarings,
 with no call to pow in the loop), and pass B's tensor form forms σ_i/ρ_i² ∇_i W_ij once for the
 momentum and the energy sums.  A pair's kernel is evaluated from 1/h_ij as W and (1/r) ∂W/∂r
-(:func:`taisph.sph.kernels.kernel_w_gradient_factor`), and the packed row holds 1/W(Δp, h): of the five
+(:func:`taisph.sph.kernels.kernel_w_gradient_factor_branchless`), and the packed row holds 1/W(Δp, h): of the five
 divisions on a pair's kernel and artificial-stress chain (r/h, σ/h^d, ·/h, ∂W/∂r / r, W/W(Δp)), which
 set the loop's speed more than its arithmetic does, one (1/h_ij) or two (1/r in the cubic spline's outer
 shell) are left.  The stress, the artificial stress and the packed stress columns come from one
@@ -51,16 +51,30 @@ per-particle kernel (:func:`stress_and_pack`), which with the continuity density
 one launch.  Every sum keeps its order over j; Taichi compiles with fast math, so a change of the loop
 body may move results at round-off (``tests/test_fused_pass.py`` bounds the fused loop against the two
 passes at 1e-13 of each rate's scale).
+
+**Eight entries per iteration, no branch per pair.**  The neighbour loop takes :data:`UNROLL` = 8 list
+entries per iteration and has no branch per pair: an entry outside the support 2h_ij (in the list's skin)
+or past the end of the list gets W_ij = ∇_i W_ij = 0 by a select and adds zeros, the kernel's pieces are
+selected (:func:`~taisph.sph.kernels.kernel_w_gradient_factor_branchless`), the viscosity is formed of
+min(v_ij·x_ij, 0), and the artificial stress's 1/W(Δp_ij, h_ij) of a pair whose Δp or h differ from
+particle i's is selected too.  The eight pairs' geometry and kernels are then eight copies of the same
+straight-line code, which LLVM's SLP vectoriser packs into 2- and 4-wide AVX2 operations (square roots and
+divisions included), and the eight long chains (gathered loads → r → 1/h_ij → kernel → ∇W) overlap; the
+terms are still added pair by pair in list order.  The 3D solid loop (tensorial correction) runs ~1.9×
+faster than with one entry and a branch per pair, the 2D rings' (artificial stress, XSPH) ~1.25×
+(``benchmarks/pair_ab.py``; 2 or 4 entries per iteration gave less, 12 or 16 more register spills and
+slower loops).
 """
 
 import taichi as ti
 
-from taisph.sph.kernels import kernel_w, kernel_w_gradient_factor
+from taisph.sph.kernels import kernel_w, kernel_w_gradient_factor_branchless
 from taisph.sph.linalg import positive_part
 from taisph.sph.matparams import HAS_STRENGTH
 from taisph.sph.pairs import matrix_at, store_matrix, store_vector
 from taisph.sph.porosity import porous_pressure_soundspeed
 
+UNROLL = 8   # list entries per iteration of the neighbour loop (:func:`_pair_sums`)
 
 # Per-particle data read in the neighbour loops is packed into one row per particle ("array of
 # structures"), so that a neighbour costs one or two cache lines instead of one per quantity.
@@ -91,19 +105,20 @@ def _pmat(pk: ti.template(), j, off: ti.template(), dim: ti.template()):
 
 
 @ti.func
-def _pair(pk: ti.template(), xi, hi, j, kind: ti.template(), dim: ti.template()):
-    """x_ij, r_ij, h_ij = (h_i + h_j)/2, W_ij, ∇_i W_ij and whether j is inside the support 2 h_ij of i."""
+def _pair(pk: ti.template(), xi, hi, j, valid, kind: ti.template(), dim: ti.template()):
+    """x_ij, r_ij, h_ij = (h_i + h_j)/2, W_ij, ∇_i W_ij and whether j is inside the support 2 h_ij of i.
+
+    Without branches: W_ij and ∇_i W_ij are 0 outside the support and where ``valid`` is False (a slot
+    past the end of the list, see :func:`_pair_sums`), and every other value is finite there.
+    """
     xij = xi - _pvec(pk, j, ti.static(_o("x", dim)), dim)
     r = xij.norm()
     hij = 0.5 * (hi + pk[j, ti.static(_o("h", dim))])
-    inside = r < 2.0 * hij
-    w = 0.0
-    gw = ti.Vector.zero(float, dim)
-    if inside:
-        # W and (1/r) ∂W/∂r from 1/h_ij: one division on the pair's dependency chain instead of four
-        w0, f = kernel_w_gradient_factor(r, 1.0 / hij, kind, dim)
-        w = w0
-        gw = f * xij   # F is finite at r = 0, where x_ij = 0
+    inside = valid and r < 2.0 * hij
+    # W and (1/r) ∂W/∂r from 1/h_ij: one division on the pair's dependency chain instead of four
+    w0, f = kernel_w_gradient_factor_branchless(r, 1.0 / hij, kind, dim)
+    w = ti.select(inside, w0, 0.0)
+    gw = ti.select(inside, f, 0.0) * xij   # F is finite at r = 0, where x_ij = 0
     return xij, r, hij, w, gw, inside
 
 
@@ -291,17 +306,72 @@ def pair_rates(pk: ti.types.ndarray(), nbr: ti.types.ndarray(), nnb: ti.types.nd
 
 @ti.func
 def _viscosity(xij, r, hij, vij, ci, rhoi, j, pk: ti.template(), visc_alpha, visc_beta, dim: ti.template()):
-    """Monaghan (1992) Π_ij for an approaching pair (0 otherwise) and its −μ_ij (0 otherwise)."""
-    vr = vij.dot(xij)
-    pi_ij = 0.0
-    neg_mu = 0.0
-    if vr < 0.0:
-        mu = hij * vr / (r * r + 0.01 * hij * hij)
-        cbar = 0.5 * (ci + pk[j, ti.static(_o("cs", dim))])
-        rhobar = 0.5 * (rhoi + pk[j, ti.static(_o("rho", dim))])
-        pi_ij = (-visc_alpha * cbar * mu + visc_beta * mu * mu) / rhobar
-        neg_mu = -mu
-    return pi_ij, neg_mu
+    """Monaghan (1992) Π_ij for an approaching pair (0 otherwise) and its −μ_ij (0 otherwise).
+
+    Without a branch: μ_ij is formed of min(v_ij·x_ij, 0), which makes μ_ij and Π_ij exactly 0 for a pair
+    that does not approach."""
+    vr = ti.min(vij.dot(xij), 0.0)
+    mu = hij * vr / (r * r + 0.01 * hij * hij)
+    cbar = 0.5 * (ci + pk[j, ti.static(_o("cs", dim))])
+    rhobar = 0.5 * (rhoi + pk[j, ti.static(_o("rho", dim))])
+    pi_ij = (-visc_alpha * cbar * mu + visc_beta * mu * mu) / rhobar
+    return pi_ij, -mu
+
+
+@ti.func
+def _pair_add(pk: ti.template(), j, xij, r, hij, w, gw, inside, vi, hi, rhoi, ci, s_i, dxi, inv_wdpi, si, ri,
+              visc_alpha, visc_beta, grad: ti.template(), lmat: ti.template(), rs: ti.template(),
+              dr: ti.template(), xs: ti.template(), acc: ti.template(), de: ti.template(), mu_max: ti.template(),
+              art_on: ti.template(), art_n: ti.template(), kind: ti.template(), dim: ti.template(),
+              gradient: ti.template(), correction: ti.template(), isotropic: ti.template(), do_a: ti.template(),
+              do_b: ti.template(), xsph_on: ti.template()):
+    """Adds the terms of the pair (i, j) to the sums of :func:`_pair_sums` (the ``ti.template()`` arguments,
+    changed in place).  Every term carries W_ij or ∇_i W_ij, which are 0 outside the support, so such a pair
+    adds zeros; only the largest μ_ij is masked with ``inside``."""
+    vj = _pvec(pk, j, ti.static(_o("v", dim)), dim)
+    mj = pk[j, ti.static(_o("m", dim))]
+    if ti.static(do_a):
+        rhoj = pk[j, ti.static(_o("rho", dim))]
+        vol = mj / rhoj
+        dvji = vj - vi
+        if ti.static(gradient):
+            grad += vol * dvji.outer_product(gw)
+            if ti.static(correction):
+                lmat += vol * (-xij).outer_product(gw)
+        dr -= vol * dvji.dot(gw)
+        rs += mj * w
+        if ti.static(xsph_on):
+            xs += (2.0 * mj / (rhoi + rhoj) * w) * dvji
+    if ti.static(do_b):
+        vij = vi - vj
+        pi_ij, neg_mu = _viscosity(xij, r, hij, vij, ci, rhoi, j, pk, visc_alpha, visc_beta, dim)
+        mu_max = ti.max(mu_max, ti.select(inside, neg_mu, 0.0))
+        if ti.static(isotropic):
+            acc += (mj * (s_i + pk[j, ti.static(_o("sig", dim))] - pi_ij)) * gw
+            de += mj * (0.5 * pi_ij - s_i) * vij.dot(gw)
+        else:
+            # σ_i/ρ_i² ∇W once: the momentum and the energy term share it
+            sig_gw = si @ gw
+            a_gw = sig_gw + _pmat(pk, j, ti.static(_o("sig", dim)), dim) @ gw
+            if ti.static(art_on):
+                dxj = pk[j, ti.static(_o("dx0", dim))]
+                # 1/W(Δp, h_ij) of the pair: particle i's own value when h and Δp agree (0 where Δp ≥ 2h_ij,
+                # so that such a pair has f = 0 and no artificial stress)
+                same = dxj == dxi and pk[j, ti.static(_o("h", dim))] == hi
+                wdp, _ = kernel_w_gradient_factor_branchless(0.5 * (dxi + dxj), 1.0 / hij, kind, dim)
+                inv_wdp = ti.select(same, inv_wdpi, ti.select(wdp > 0.0, 1.0 / ti.select(wdp > 0.0, wdp, 1.0), 0.0))
+                f = w * inv_wdp
+                fn = 0.0
+                if ti.static(art_n == 4.0):
+                    f2 = f * f
+                    fn = f2 * f2
+                else:
+                    fn = ti.pow(f, art_n)
+                q_gw = ((ri + _pmat(pk, j, ti.static(_o("art", dim)), dim)) @ gw) * fn
+                de -= 0.5 * mj * vij.dot(q_gw)
+                a_gw += q_gw
+            acc += mj * (a_gw - pi_ij * gw)
+            de += mj * (-vij.dot(sig_gw) + 0.5 * pi_ij * vij.dot(gw))
 
 
 @ti.func
@@ -315,7 +385,9 @@ def _pair_sums(i, pk: ti.template(), nbr: ti.template(), nnb: ti.template(), cor
 
     Pass B's ``isotropic`` form takes σ/ρ² = s I and no artificial stress (``art_on`` False).  The arrays of
     a pass that is not done are not touched.  Without ``xsph_on`` (ε = 0) the XSPH sum is left out and
-    dx/dt = v, the same value as v + 0·Σ.
+    dx/dt = v, the same value as v + 0·Σ.  :data:`UNROLL` list entries per iteration, without a branch
+    per entry (module docstring); an entry outside the support adds zeros, so each sum is the one over
+    the pairs inside 2 h_ij, in list order.
     """
     xi = _pvec(pk, i, ti.static(_o("x", dim)), dim)
     vi = _pvec(pk, i, ti.static(_o("v", dim)), dim)
@@ -347,55 +419,20 @@ def _pair_sums(i, pk: ti.template(), nbr: ti.template(), nnb: ti.template(), cor
     acc = ti.Vector.zero(float, dim)
     de = 0.0
     mu_max = 0.0
-    for k in range(nnb[i]):
-        j = nbr[i, k]
-        xij, r, hij, w, gw, inside = _pair(pk, xi, hi, j, kind, dim)
-        if not inside:   # in the list's skin only
-            continue
-        vj = _pvec(pk, j, ti.static(_o("v", dim)), dim)
-        mj = pk[j, ti.static(_o("m", dim))]
-        if ti.static(do_a):
-            rhoj = pk[j, ti.static(_o("rho", dim))]
-            vol = mj / rhoj
-            dvji = vj - vi
-            if ti.static(gradient):
-                grad += vol * dvji.outer_product(gw)
-                if ti.static(correction):
-                    lmat += vol * (-xij).outer_product(gw)
-            dr -= vol * dvji.dot(gw)
-            rs += mj * w
-            if ti.static(xsph_on):
-                xs += (2.0 * mj / (rhoi + rhoj) * w) * dvji
-        if ti.static(do_b):
-            vij = vi - vj
-            pi_ij, neg_mu = _viscosity(xij, r, hij, vij, ci, rhoi, j, pk, visc_alpha, visc_beta, dim)
-            mu_max = ti.max(mu_max, neg_mu)
-            if ti.static(isotropic):
-                acc += (mj * (s_i + pk[j, ti.static(_o("sig", dim))] - pi_ij)) * gw
-                de += mj * (0.5 * pi_ij - s_i) * vij.dot(gw)
-            else:
-                # σ_i/ρ_i² ∇W once: the momentum and the energy term share it
-                sig_gw = si @ gw
-                a_gw = sig_gw + _pmat(pk, j, ti.static(_o("sig", dim)), dim) @ gw
-                if ti.static(art_on):
-                    dxj = pk[j, ti.static(_o("dx0", dim))]
-                    # 1/W(Δp, h_ij) of the pair: particle i's own value when h and Δp agree (0 where Δp ≥ 2h_ij,
-                    # so that such a pair has f = 0 and no artificial stress)
-                    inv_wdp = inv_wdpi
-                    if dxj != dxi or pk[j, ti.static(_o("h", dim))] != hi:
-                        inv_wdp = _inverse_or_zero(kernel_w(0.5 * (dxi + dxj), hij, kind, dim))
-                    f = w * inv_wdp
-                    fn = 0.0
-                    if ti.static(art_n == 4.0):
-                        f2 = f * f
-                        fn = f2 * f2
-                    else:
-                        fn = ti.pow(f, art_n)
-                    q_gw = ((ri + _pmat(pk, j, ti.static(_o("art", dim)), dim)) @ gw) * fn
-                    de -= 0.5 * mj * vij.dot(q_gw)
-                    a_gw += q_gw
-                acc += mj * (a_gw - pi_ij * gw)
-                de += mj * (-vij.dot(sig_gw) + 0.5 * pi_ij * vij.dot(gw))
+    # UNROLL list entries per iteration: their geometry and kernel (the long chain of loads, square root
+    # and divisions) are formed side by side, so that the chains overlap, then they are added in list
+    # order, as one entry per iteration would.  The last iteration's slots past the end of the list are
+    # not valid (W = ∇W = 0: they add nothing).
+    nk = nnb[i]
+    for kb in range((nk + ti.static(UNROLL - 1)) // ti.static(UNROLL)):
+        k0 = ti.static(UNROLL) * kb
+        js = [nbr[i, ti.min(k0 + u, nk - 1)] for u in ti.static(range(UNROLL))]
+        geo = [_pair(pk, xi, hi, js[u], k0 + u < nk, kind, dim) for u in ti.static(range(UNROLL))]
+        for u in ti.static(range(UNROLL)):
+            xij, r, hij, w, gw, inside = geo[u]
+            _pair_add(pk, js[u], xij, r, hij, w, gw, inside, vi, hi, rhoi, ci, s_i, dxi, inv_wdpi, si, ri,
+                      visc_alpha, visc_beta, grad, lmat, rs, dr, xs, acc, de, mu_max, art_on, art_n, kind, dim,
+                      gradient, correction, isotropic, do_a, do_b, xsph_on)
     if ti.static(do_a):
         if ti.static(gradient):
             if ti.static(correction):

@@ -149,6 +149,35 @@ def kernel_w_gradient_factor(r, inv_h, kind: ti.template(), dim: ti.template()):
 
 
 @ti.func
+def kernel_w_gradient_factor_branchless(r, inv_h, kind: ti.template(), dim: ti.template()):
+    """:func:`kernel_w_gradient_factor` with selects instead of branches: the same pieces, each evaluated
+    and the one of q = r/h chosen, (0, 0) for q ≥ 2.  The outer shell's 1/r is taken of r where that piece
+    is chosen (r ≥ h there) and of 1 elsewhere, so that every piece is finite, also at r = 0.  For
+    neighbour loops whose iterations are interleaved (no branch per pair).
+    """
+    q = r * inv_h
+    w = 0.0
+    f = 0.0
+    if ti.static(kind == CUBIC_SPLINE):
+        norm = ti.static(sigma(CUBIC_SPLINE, dim)) * inv_h**dim
+        inner = q < 1.0
+        w_in = norm * (1.0 - 1.5 * q * q + 0.75 * q**3)
+        f_in = norm * inv_h * inv_h * (-3.0 + 2.25 * q)
+        t = ti.max(2.0 - q, 0.0)
+        w_out = norm * 0.25 * t**3
+        f_out = -norm * inv_h * 0.75 * t * t / ti.select(inner, 1.0, r)
+        w = ti.select(inner, w_in, w_out)
+        f = ti.select(inner, f_in, f_out)
+    else:
+        inv_big_h = 0.5 * inv_h
+        norm = ti.static(sigma(kind, dim)) * inv_big_h**dim
+        psi, g = _psi_dpsi_over_s(ti.min(0.5 * q, 1.0), kind, dim)
+        w = norm * psi
+        f = norm * inv_big_h * inv_big_h * g
+    return w, f
+
+
+@ti.func
 def kernel_w(r, h, kind: ti.template(), dim: ti.template()):
     """W(r, h)."""
     w, _ = kernel_w_dwdr(r, h, kind, dim)
