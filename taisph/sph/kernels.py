@@ -195,22 +195,28 @@ def _eval_kernel(r: ti.types.ndarray(), h: ti.types.ndarray(), w: ti.types.ndarr
 
 @ti.kernel
 def _eval_gradient_factor(r: ti.types.ndarray(), h: ti.types.ndarray(), w: ti.types.ndarray(),
-                          f: ti.types.ndarray(), kind: ti.template(), dim: ti.template()):
+                          f: ti.types.ndarray(), kind: ti.template(), dim: ti.template(),
+                          branchless: ti.template()):
     for i in range(r.shape[0]):
-        a, b = kernel_w_gradient_factor(r[i], 1.0 / h[i], kind, dim)
+        a, b = 0.0, 0.0
+        if ti.static(branchless):
+            a, b = kernel_w_gradient_factor_branchless(r[i], 1.0 / h[i], kind, dim)
+        else:
+            a, b = kernel_w_gradient_factor(r[i], 1.0 / h[i], kind, dim)
         w[i] = a
         f[i] = b
 
 
 def evaluate_gradient_factor(kind: str | int, dim: int, r: np.ndarray,
-                             h: float | np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """W and (1/r) dW/dr of :func:`kernel_w_gradient_factor` on numpy arrays (tests)."""
+                             h: float | np.ndarray, branchless: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """W and (1/r) dW/dr of :func:`kernel_w_gradient_factor` (or, with ``branchless``, of
+    :func:`kernel_w_gradient_factor_branchless`) on numpy arrays (tests)."""
     k = KERNEL_NAMES[kind] if isinstance(kind, str) else int(kind)
     r = np.ascontiguousarray(r, dtype=np.float64)
     hh = np.ascontiguousarray(np.broadcast_to(h, r.shape), dtype=np.float64)
     w = np.zeros_like(r)
     f = np.zeros_like(r)
-    _eval_gradient_factor(r, hh, w, f, k, int(dim))
+    _eval_gradient_factor(r, hh, w, f, k, int(dim), bool(branchless))
     return w, f
 
 
