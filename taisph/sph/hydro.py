@@ -63,7 +63,8 @@ divisions included), and the eight long chains (gathered loads → r → 1/h_ij 
 terms are still added pair by pair in list order.  The 3D solid loop (tensorial correction) runs ~1.9×
 faster than with one entry and a branch per pair, the 2D rings' (artificial stress, XSPH) ~1.25×
 (``benchmarks/pair_ab.py``; 2 or 4 entries per iteration gave less, 12 or 16 more register spills and
-slower loops).
+slower loops).  σ/ρ² and R are symmetric, so the packed row holds their upper triangles (6 numbers each
+in 3D instead of 9: fewer loads per pair; the 3D solid loop ~8 % faster).
 """
 
 import taichi as ti
@@ -78,15 +79,27 @@ UNROLL = 8   # list entries per iteration of the neighbour loop (:func:`_pair_su
 
 # Per-particle data read in the neighbour loops is packed into one row per particle ("array of
 # structures"), so that a neighbour costs one or two cache lines instead of one per quantity.
-# Row layout for dimension d: x (d) | v (d) | m | ρ | h | c | Δp | σ/ρ² (d×d) | R (d×d) | 1/W(Δp, h) (0 where
-# W(Δp, h) = 0).
+# Row layout for dimension d: x (d) | v (d) | m | ρ | h | c | Δp | σ/ρ² (d(d+1)/2) | R (d(d+1)/2) |
+# 1/W(Δp, h) (0 where W(Δp, h) = 0).  σ/ρ² and R are symmetric: their upper triangles, row by row
+# (:func:`_sym_column`), so that the first column of σ/ρ² is its xx component.
+def _n_sym(dim: int) -> int:
+    return dim * (dim + 1) // 2
+
+
+def _sym_column(a: int, b: int, dim: int) -> int:
+    """Column of component (a, b) = (b, a) of a symmetric d×d tensor in its packed upper triangle."""
+    lo, hi = min(a, b), max(a, b)
+    return lo * dim - lo * (lo - 1) // 2 + (hi - lo)
+
+
 def pack_width(dim: int) -> int:
-    return 2 * dim + 6 + 2 * dim * dim
+    return 2 * dim + 6 + 2 * _n_sym(dim)
 
 
 def _off(dim: int) -> dict[str, int]:
+    ns = _n_sym(dim)
     return {"x": 0, "v": dim, "m": 2 * dim, "rho": 2 * dim + 1, "h": 2 * dim + 2, "cs": 2 * dim + 3,
-            "dx0": 2 * dim + 4, "sig": 2 * dim + 5, "art": 2 * dim + 5 + dim * dim, "iwdp": 2 * dim + 5 + 2 * dim * dim}
+            "dx0": 2 * dim + 4, "sig": 2 * dim + 5, "art": 2 * dim + 5 + ns, "iwdp": 2 * dim + 5 + 2 * ns}
 
 
 def _o(name: str, dim: int) -> int:
@@ -100,8 +113,10 @@ def _pvec(pk: ti.template(), j, off: ti.template(), dim: ti.template()):
 
 
 @ti.func
-def _pmat(pk: ti.template(), j, off: ti.template(), dim: ti.template()):
-    return ti.Matrix([[pk[j, off + r * dim + c] for c in ti.static(range(dim))] for r in ti.static(range(dim))])
+def _psym(pk: ti.template(), j, off: ti.template(), dim: ti.template()):
+    """The symmetric d×d tensor whose upper triangle starts at column ``off`` of row j."""
+    return ti.Matrix([[pk[j, off + ti.static(_sym_column(r, c, dim))] for c in ti.static(range(dim))]
+                      for r in ti.static(range(dim))])
 
 
 @ti.func
@@ -161,9 +176,9 @@ def _pack_stress_row(pk: ti.template(), i, r, c, dxi, hi, sig, ra, kind: ti.temp
     pk[i, ti.static(_o("iwdp", dim))] = _inverse_or_zero(kernel_w(dxi, hi, kind, dim))
     inv = 1.0 / (r * r)
     for a in ti.static(range(dim)):
-        for b in ti.static(range(dim)):
-            pk[i, ti.static(_o("sig", dim)) + a * dim + b] = sig[a, b] * inv
-            pk[i, ti.static(_o("art", dim)) + a * dim + b] = ra[a, b]
+        for b in ti.static(range(a, dim)):   # the symmetric parts (σ and R are symmetric)
+            pk[i, ti.static(_o("sig", dim) + _sym_column(a, b, dim))] = 0.5 * (sig[a, b] + sig[b, a]) * inv
+            pk[i, ti.static(_o("art", dim) + _sym_column(a, b, dim))] = 0.5 * (ra[a, b] + ra[b, a])
 
 
 @ti.kernel
@@ -352,7 +367,7 @@ def _pair_add(pk: ti.template(), j, xij, r, hij, w, gw, inside, vi, hi, rhoi, ci
         else:
             # σ_i/ρ_i² ∇W once: the momentum and the energy term share it
             sig_gw = si @ gw
-            a_gw = sig_gw + _pmat(pk, j, ti.static(_o("sig", dim)), dim) @ gw
+            a_gw = sig_gw + _psym(pk, j, ti.static(_o("sig", dim)), dim) @ gw
             if ti.static(art_on):
                 dxj = pk[j, ti.static(_o("dx0", dim))]
                 # 1/W(Δp, h_ij) of the pair: particle i's own value when h and Δp agree (0 where Δp ≥ 2h_ij,
@@ -367,7 +382,7 @@ def _pair_add(pk: ti.template(), j, xij, r, hij, w, gw, inside, vi, hi, rhoi, ci
                     fn = f2 * f2
                 else:
                     fn = ti.pow(f, art_n)
-                q_gw = ((ri + _pmat(pk, j, ti.static(_o("art", dim)), dim)) @ gw) * fn
+                q_gw = ((ri + _psym(pk, j, ti.static(_o("art", dim)), dim)) @ gw) * fn
                 de -= 0.5 * mj * vij.dot(q_gw)
                 a_gw += q_gw
             acc += mj * (a_gw - pi_ij * gw)
@@ -414,8 +429,8 @@ def _pair_sums(i, pk: ti.template(), nbr: ti.template(), nnb: ti.template(), cor
         if ti.static(not isotropic):
             dxi = pk[i, ti.static(_o("dx0", dim))]
             inv_wdpi = pk[i, ti.static(_o("iwdp", dim))]
-            si = _pmat(pk, i, ti.static(_o("sig", dim)), dim)
-            ri = _pmat(pk, i, ti.static(_o("art", dim)), dim)
+            si = _psym(pk, i, ti.static(_o("sig", dim)), dim)
+            ri = _psym(pk, i, ti.static(_o("art", dim)), dim)
     acc = ti.Vector.zero(float, dim)
     de = 0.0
     mu_max = 0.0
