@@ -52,19 +52,21 @@ one launch.  Every sum keeps its order over j; Taichi compiles with fast math, s
 body may move results at round-off (``tests/test_fused_pass.py`` bounds the fused loop against the two
 passes at 1e-13 of each rate's scale).
 
-**Eight entries per iteration, no branch per pair.**  The neighbour loop takes :data:`UNROLL` = 8 list
-entries per iteration and has no branch per pair: an entry outside the support 2h_ij (in the list's skin)
-or past the end of the list gets W_ij = ∇_i W_ij = 0 by a select and adds zeros, the kernel's pieces are
-selected (:func:`~taisph.sph.kernels.kernel_w_gradient_factor_branchless`), the viscosity is formed of
-min(v_ij·x_ij, 0), and the artificial stress's 1/W(Δp_ij, h_ij) of a pair whose Δp or h differ from
-particle i's is selected too.  The eight pairs' geometry and kernels are then eight copies of the same
-straight-line code, which LLVM's SLP vectoriser packs into 2- and 4-wide AVX2 operations (square roots and
-divisions included), and the eight long chains (gathered loads → r → 1/h_ij → kernel → ∇W) overlap; the
-terms are still added pair by pair in list order.  The 3D solid loop (tensorial correction) runs ~1.9×
-faster than with one entry and a branch per pair, the 2D rings' (artificial stress, XSPH) ~1.25×
-(``benchmarks/pair_ab.py``; 2 or 4 entries per iteration gave less, 12 or 16 more register spills and
-slower loops).  σ/ρ² and R are symmetric, so the packed row holds their upper triangles (6 numbers each
-in 3D instead of 9: fewer loads per pair; the 3D solid loop ~8 % faster).
+**Several entries per iteration, no branch per pair.**  The neighbour loop takes :data:`UNROLL` list entries per
+iteration (8 in 3D, 4 in 1D and 2D) and has no branch per pair: an entry outside the support 2h_ij (in the
+list's skin) or past the end of the list gets W_ij = ∇_i W_ij = 0 by a select and adds zeros, the kernel's
+pieces are selected (:func:`~taisph.sph.kernels.kernel_w_gradient_factor_branchless`), the viscosity is formed
+of min(v_ij·x_ij, 0), and the artificial stress's 1/W(Δp_ij, h_ij) of a pair whose Δp or h differ from
+particle i's is selected too.  The pairs' geometry and kernels are then copies of the same straight-line code,
+which LLVM's SLP vectoriser packs into AVX2 operations on 4 doubles (square roots and divisions included), and
+the long chains (gathered loads → r → 1/h_ij → kernel → ∇W) overlap; the terms are still added pair by pair in
+list order.  The 3D solid loop (tensorial correction) runs ~1.9× faster than with one entry and a branch per
+pair, the 2D rings' (artificial stress, XSPH) ~1.4× (``benchmarks/pair_ab.py``; in 3D 2, 4 or 6 entries per
+iteration gave less, 12 or 16 far less; in 2D 4 entries beat 6 and 8).  The vectorisation is the compiler's
+choice and is easily lost: per-lane partial sums, or m/ρ read as a packed column instead of divided per pair,
+made the 3D loop ~2× slower again (scalar code).  The viscosity takes one division, 1/((r² + 0.01h²) ρ̄), for
+μ_ij and 1/ρ̄.  σ/ρ² and R are symmetric, so the packed row holds their upper triangles (6 numbers each in 3D
+instead of 9: fewer loads per pair; the 3D solid loop ~8 % faster).
 """
 
 import taichi as ti
@@ -75,7 +77,8 @@ from taisph.sph.matparams import HAS_STRENGTH
 from taisph.sph.pairs import matrix_at, store_matrix, store_vector
 from taisph.sph.porosity import porous_pressure_soundspeed
 
-UNROLL = 8   # list entries per iteration of the neighbour loop (:func:`_pair_sums`)
+# list entries per iteration of the neighbour loop (:func:`_pair_sums`), by dimension
+UNROLL = {1: 4, 2: 4, 3: 8}
 
 # Per-particle data read in the neighbour loops is packed into one row per particle ("array of
 # structures"), so that a neighbour costs one or two cache lines instead of one per quantity.
@@ -324,12 +327,14 @@ def _viscosity(xij, r, hij, vij, ci, rhoi, j, pk: ti.template(), visc_alpha, vis
     """Monaghan (1992) Π_ij for an approaching pair (0 otherwise) and its −μ_ij (0 otherwise).
 
     Without a branch: μ_ij is formed of min(v_ij·x_ij, 0), which makes μ_ij and Π_ij exactly 0 for a pair
-    that does not approach."""
+    that does not approach; one division, 1/((r² + 0.01h²) ρ̄), gives both μ_ij and 1/ρ̄."""
     vr = ti.min(vij.dot(xij), 0.0)
-    mu = hij * vr / (r * r + 0.01 * hij * hij)
+    den = r * r + 0.01 * hij * hij
     cbar = 0.5 * (ci + pk[j, ti.static(_o("cs", dim))])
     rhobar = 0.5 * (rhoi + pk[j, ti.static(_o("rho", dim))])
-    pi_ij = (-visc_alpha * cbar * mu + visc_beta * mu * mu) / rhobar
+    inv = 1.0 / (den * rhobar)
+    mu = hij * vr * rhobar * inv
+    pi_ij = (-visc_alpha * cbar * mu + visc_beta * mu * mu) * (den * inv)
     return pi_ij, -mu
 
 
@@ -400,7 +405,7 @@ def _pair_sums(i, pk: ti.template(), nbr: ti.template(), nnb: ti.template(), cor
 
     Pass B's ``isotropic`` form takes σ/ρ² = s I and no artificial stress (``art_on`` False).  The arrays of
     a pass that is not done are not touched.  Without ``xsph_on`` (ε = 0) the XSPH sum is left out and
-    dx/dt = v, the same value as v + 0·Σ.  :data:`UNROLL` list entries per iteration, without a branch
+    dx/dt = v, the same value as v + 0·Σ.  ``UNROLL[dim]`` list entries per iteration, without a branch
     per entry (module docstring); an entry outside the support adds zeros, so each sum is the one over
     the pairs inside 2 h_ij, in list order.
     """
@@ -434,16 +439,17 @@ def _pair_sums(i, pk: ti.template(), nbr: ti.template(), nnb: ti.template(), cor
     acc = ti.Vector.zero(float, dim)
     de = 0.0
     mu_max = 0.0
-    # UNROLL list entries per iteration: their geometry and kernel (the long chain of loads, square root
+    # UNROLL[dim] list entries per iteration: their geometry and kernel (the long chain of loads, square root
     # and divisions) are formed side by side, so that the chains overlap, then they are added in list
     # order, as one entry per iteration would.  The last iteration's slots past the end of the list are
     # not valid (W = ∇W = 0: they add nothing).
     nk = nnb[i]
-    for kb in range((nk + ti.static(UNROLL - 1)) // ti.static(UNROLL)):
-        k0 = ti.static(UNROLL) * kb
-        js = [nbr[i, ti.min(k0 + u, nk - 1)] for u in ti.static(range(UNROLL))]
-        geo = [_pair(pk, xi, hi, js[u], k0 + u < nk, kind, dim) for u in ti.static(range(UNROLL))]
-        for u in ti.static(range(UNROLL)):
+    nu = ti.static(UNROLL[dim])
+    for kb in range((nk + nu - 1) // nu):
+        k0 = nu * kb
+        js = [nbr[i, ti.min(k0 + u, nk - 1)] for u in ti.static(range(nu))]
+        geo = [_pair(pk, xi, hi, js[u], k0 + u < nk, kind, dim) for u in ti.static(range(nu))]
+        for u in ti.static(range(nu)):
             xij, r, hij, w, gw, inside = geo[u]
             _pair_add(pk, js[u], xij, r, hij, w, gw, inside, vi, hi, rhoi, ci, s_i, dxi, inv_wdpi, si, ri,
                       visc_alpha, visc_beta, grad, lmat, rs, dr, xs, acc, de, mu_max, art_on, art_n, kind, dim,
