@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from taisph.sph.linalg import eig_numpy, positive_part_numpy
+from taisph.sph.linalg import eig_numpy, max_eigenvalue_numpy, positive_part_numpy
 
 
 @pytest.mark.parametrize("dim", [1, 2, 3])
@@ -41,3 +41,29 @@ def test_positive_part_matches_numpy(dim: int, rng: np.random.Generator) -> None
     assert np.array_equal(out[100:120], a[100:120])
     if dim < 3:   # closed forms; the 3D mixed case goes through Jacobi's Q diag Qᵀ (symmetric to round-off)
         np.testing.assert_array_equal(out, out.transpose(0, 2, 1))
+
+
+@pytest.mark.parametrize("dim", [1, 2, 3])
+def test_max_eigenvalue_matches_numpy(dim: int, rng: np.random.Generator) -> None:
+    """The closed-form largest eigenvalue (fracture's largest principal stress) against numpy, including
+    stress-free, isotropic, diagonal, nearly degenerate and two-fold degenerate tensors: within 1e-14 of the
+    tensor's scale (a few ulp of ‖A‖, what a backward-stable method gives)."""
+    a = rng.normal(size=(1000, dim, dim))
+    a = 0.5 * (a + a.transpose(0, 2, 1))
+    a[:20] = 0.0                                                  # stress-free
+    a[20:40] = np.eye(dim) * rng.normal(size=(20, 1, 1))          # isotropic, either sign
+    a[40:60] *= np.eye(dim)                                       # exactly diagonal
+    a[60:80] = np.eye(dim) * 1e-3 + 1e-12 * a[60:80]              # nearly degenerate
+    if dim == 3:                                                  # two equal eigenvalues, the third above or below
+        q = np.linalg.qr(rng.normal(size=(40, 3, 3)))[0]
+        lam = np.stack([np.ones(40), np.ones(40), np.where(np.arange(40) < 20, 3.0, -3.0)], axis=1)
+        a[80:120] = np.einsum("nab,nb,ncb->nac", q, lam, q)
+        noise = rng.normal(size=(20, 3, 3))
+        a[140:160] = a[80:100] + 1e-7 * (noise + noise.transpose(0, 2, 1))   # the two largest nearly equal
+    a[120:140] *= 1e8                                             # stress scale of rock (Pa)
+    ref = np.linalg.eigvalsh(a)[:, -1]
+    out = max_eigenvalue_numpy(a)
+    scale = np.maximum(np.abs(a).max(axis=(1, 2)), 1e-300)
+    assert np.max(np.abs(out - ref) / scale) < 1e-14
+    assert np.array_equal(out[:20], np.zeros(20))
+    np.testing.assert_array_equal(out[20:40], a[20:40, 0, 0])

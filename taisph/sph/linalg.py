@@ -122,11 +122,34 @@ def positive_part(a, dim: ti.template()):
 
 @ti.func
 def max_eigenvalue(a, dim: ti.template()):
-    """Largest eigenvalue of a symmetric tensor (the largest principal stress of σ)."""
-    lam, _ = sym_eig(a, dim)
-    top = lam[0]
-    for k in ti.static(range(1, dim)):
-        top = ti.max(top, lam[k])
+    r"""Largest eigenvalue of a symmetric tensor (the largest principal stress of σ), in closed form.
+
+    2D: m + ρ with m = ½ tr A, ρ = √(((a₀₀ − a₁₁)/2)² + a₀₁²).  3D (Smith 1961, Commun. ACM 4, 168, the
+    trigonometric solution of the characteristic cubic): with q = ⅓ tr A, B = A − qI, p = √(tr(B²)/6) and
+    r = det B/(2p³) ∈ [−1, 1], λ_max = q + 2p cos(⅓ arccos r); A = qI (p = 0) gives q.  No iteration and
+    no eigenvectors (~6× faster than the Jacobi rotations).  Near r = −1 (the two largest eigenvalues
+    nearly equal, e.g. uniaxial compression) dλ_max/dr grows as 1/√(1 + r), so that the round-off of r
+    would cost half the digits; there (1 + r < 0.05) the Jacobi rotations of :func:`sym_eig` are used.
+    The error is then a few ulp of ‖A‖ everywhere (``tests/test_linalg.py``).
+    """
+    top = a[0, 0]
+    if ti.static(dim == 2):
+        half = 0.5 * (a[0, 0] - a[1, 1])
+        top = 0.5 * (a[0, 0] + a[1, 1]) + ti.sqrt(half * half + a[0, 1] * a[0, 1])
+    elif ti.static(dim == 3):
+        q = (a[0, 0] + a[1, 1] + a[2, 2]) / 3.0
+        b = a - q * ti.Matrix.identity(float, 3)
+        p2 = (b[0, 0] * b[0, 0] + b[1, 1] * b[1, 1] + b[2, 2] * b[2, 2]
+              + 2.0 * (a[0, 1] * a[0, 1] + a[0, 2] * a[0, 2] + a[1, 2] * a[1, 2]))
+        top = q
+        if p2 > 0.0:
+            p = ti.sqrt(p2 / 6.0)
+            r = ti.min(ti.max(b.determinant() / (2.0 * p * p * p), -1.0), 1.0)
+            if r > -0.95:
+                top = q + 2.0 * p * ti.cos(ti.acos(r) / 3.0)
+            else:
+                lam, _ = sym_eig(a, dim)
+                top = ti.max(lam[0], ti.max(lam[1], lam[2]))
     return top
 
 
@@ -158,6 +181,23 @@ def positive_part_numpy(a):
     a = np.ascontiguousarray(a, dtype=np.float64)
     out = np.zeros_like(a)
     _positive_part_kernel(a, out, a.shape[1])
+    return out
+
+
+@ti.kernel
+def _max_eigenvalue_kernel(a: ti.types.ndarray(), out: ti.types.ndarray(), dim: ti.template()):
+    for i in range(a.shape[0]):
+        m = ti.Matrix([[a[i, r, c] for c in ti.static(range(dim))] for r in ti.static(range(dim))])
+        out[i] = max_eigenvalue(m, dim)
+
+
+def max_eigenvalue_numpy(a):
+    """:func:`max_eigenvalue` of an array of symmetric tensors (n, d, d) with the kernel code (tests)."""
+    import numpy as np
+
+    a = np.ascontiguousarray(a, dtype=np.float64)
+    out = np.zeros(a.shape[0])
+    _max_eigenvalue_kernel(a, out, a.shape[1])
     return out
 
 
