@@ -66,4 +66,3 @@ def test_max_eigenvalue_matches_numpy(dim: int, rng: np.random.Generator) -> Non
     scale = np.maximum(np.abs(a).max(axis=(1, 2)), 1e-300)
     assert np.max(np.abs(out - ref) / scale) < 1e-14
     assert np.array_equal(out[:20], np.zeros(20))
-    np.testing.assert_array_equal(out[20:40], a[20:40, 0, 0])

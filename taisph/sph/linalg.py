@@ -7,6 +7,8 @@ Loan, Matrix Computations, §8.5), which converge quadratically; at most six swe
 off-diagonal part is below round-off (typically after three or four).
 """
 
+import math
+
 import taichi as ti
 
 
@@ -121,16 +123,60 @@ def positive_part(a, dim: ti.template()):
 
 
 @ti.func
+def _plane_max_eigenvalue(a, lam_min):
+    """Largest eigenvalue of a symmetric 3×3 A from the plane orthogonal to the eigenvector of its smallest
+    eigenvalue λ_min (simple, well below the other two): that eigenvector is the largest cross product of
+    two rows of A − λ_min I, and the answer is the larger eigenvalue of A restricted to the plane (2×2,
+    closed form without cancellation).  If every cross product vanishes (A − λ_min I of rank ≤ 1, e.g. an
+    isotropic A up to round-off), the largest eigenvalue is λ_min + tr(A − λ_min I)."""
+    m = a - lam_min * ti.Matrix.identity(float, 3)
+    r0 = ti.Vector([m[0, 0], m[0, 1], m[0, 2]])
+    r1 = ti.Vector([m[1, 0], m[1, 1], m[1, 2]])
+    r2 = ti.Vector([m[2, 0], m[2, 1], m[2, 2]])
+    v = r0.cross(r1)
+    c02 = r0.cross(r2)
+    c12 = r1.cross(r2)
+    if c02.norm_sqr() > v.norm_sqr():
+        v = c02
+    if c12.norm_sqr() > v.norm_sqr():
+        v = c12
+    top = lam_min + m.trace()   # rank(A − λ_min I) ≤ 1: the other two eigenvalues are λ_min and this
+    vn2 = v.norm_sqr()
+    if vn2 > 0.0:
+        v = v / ti.sqrt(vn2)
+        # u ⟂ v from the coordinate axis least aligned with v, then w = v × u: an orthonormal basis of the plane
+        e = ti.Vector([1.0, 0.0, 0.0])
+        if ti.abs(v[1]) < ti.abs(v[0]) and ti.abs(v[1]) <= ti.abs(v[2]):
+            e = ti.Vector([0.0, 1.0, 0.0])
+        elif ti.abs(v[2]) < ti.abs(v[0]) and ti.abs(v[2]) < ti.abs(v[1]):
+            e = ti.Vector([0.0, 0.0, 1.0])
+        u = v.cross(e)
+        u = u / u.norm()
+        w = v.cross(u)
+        au = a @ u
+        aw = a @ w
+        a_uu = u.dot(au)
+        a_ww = w.dot(aw)
+        a_uw = u.dot(aw)
+        half = 0.5 * (a_uu - a_ww)
+        top = 0.5 * (a_uu + a_ww) + ti.sqrt(half * half + a_uw * a_uw)
+    return top
+
+
+@ti.func
 def max_eigenvalue(a, dim: ti.template()):
     r"""Largest eigenvalue of a symmetric tensor (the largest principal stress of σ), in closed form.
 
     2D: m + ρ with m = ½ tr A, ρ = √(((a₀₀ − a₁₁)/2)² + a₀₁²).  3D (Smith 1961, Commun. ACM 4, 168, the
-    trigonometric solution of the characteristic cubic): with q = ⅓ tr A, B = A − qI, p = √(tr(B²)/6) and
-    r = det B/(2p³) ∈ [−1, 1], λ_max = q + 2p cos(⅓ arccos r); A = qI (p = 0) gives q.  No iteration and
-    no eigenvectors (~6× faster than the Jacobi rotations).  Near r = −1 (the two largest eigenvalues
-    nearly equal, e.g. uniaxial compression) dλ_max/dr grows as 1/√(1 + r), so that the round-off of r
-    would cost half the digits; there (1 + r < 0.05) the Jacobi rotations of :func:`sym_eig` are used.
-    The error is then a few ulp of ‖A‖ everywhere (``tests/test_linalg.py``).
+    trigonometric solution of the characteristic cubic): with q = ⅓ tr A, B = A − qI, p = √(tr(B²)/6),
+    r = det B/(2p³) ∈ [−1, 1] and φ = ⅓ arccos r the eigenvalues are q + 2p cos(φ + 2πk/3), k = 0, 1, 2;
+    A = qI (p = 0) gives q.  For r > −½ the largest, q + 2p cos φ, is taken directly.  Towards r = −1 (the
+    two largest eigenvalues nearly equal, e.g. uniaxial compression or a spinning body) its derivative in r
+    grows as 1/√(1 + r), and the round-off of r would cost half the digits; there the smallest eigenvalue
+    q + 2p cos(φ + 2π/3), which is well conditioned and at least ~2p below the others, gives its
+    eigenvector, and the largest eigenvalue comes from the 2×2 problem in the plane orthogonal to it
+    (:func:`_plane_max_eigenvalue`).  No iteration; a few ulp of ‖A‖ everywhere (``tests/test_linalg.py``),
+    like the Jacobi rotations of :func:`sym_eig`, at a fraction of their cost.
     """
     top = a[0, 0]
     if ti.static(dim == 2):
@@ -145,11 +191,11 @@ def max_eigenvalue(a, dim: ti.template()):
         if p2 > 0.0:
             p = ti.sqrt(p2 / 6.0)
             r = ti.min(ti.max(b.determinant() / (2.0 * p * p * p), -1.0), 1.0)
-            if r > -0.95:
-                top = q + 2.0 * p * ti.cos(ti.acos(r) / 3.0)
+            phi = ti.acos(r) / 3.0
+            if r > -0.5:
+                top = q + 2.0 * p * ti.cos(phi)
             else:
-                lam, _ = sym_eig(a, dim)
-                top = ti.max(lam[0], ti.max(lam[1], lam[2]))
+                top = _plane_max_eigenvalue(a, q + 2.0 * p * ti.cos(phi + ti.static(2.0 * math.pi / 3.0)))
     return top
 
 
