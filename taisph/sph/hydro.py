@@ -66,7 +66,8 @@ iteration gave less, 12 or 16 far less; in 2D 4 entries beat 6 and 8).  The vect
 choice and is easily lost: per-lane partial sums, or m/ρ read as a packed column instead of divided per pair,
 made the 3D loop ~2× slower again (scalar code).  The viscosity takes one division, 1/((r² + 0.01h²) ρ̄), for
 μ_ij and 1/ρ̄.  σ/ρ² and R are symmetric, so the packed row holds their upper triangles (6 numbers each in 3D
-instead of 9: fewer loads per pair; the 3D solid loop ~8 % faster).
+instead of 9: fewer loads per pair; the 3D solid loop ~8 % faster), and so is the correction matrix
+L_i = Σ_j V_j (x_j − x_i) ⊗ ∇_i W_ij, whose 6 upper sums are formed (~4 %).
 """
 
 import taichi as ti
@@ -357,7 +358,10 @@ def _pair_add(pk: ti.template(), j, xij, r, hij, w, gw, inside, vi, hi, rhoi, ci
         if ti.static(gradient):
             grad += vol * dvji.outer_product(gw)
             if ti.static(correction):
-                lmat += vol * (-xij).outer_product(gw)
+                # L_i is symmetric (∇_i W_ij = F x_ij ∥ x_ij): its upper triangle only, mirrored after the loop
+                for a in ti.static(range(dim)):
+                    for b in ti.static(range(a, dim)):
+                        lmat[a, b] -= vol * xij[a] * gw[b]
         dr -= vol * dvji.dot(gw)
         rs += mj * w
         if ti.static(xsph_on):
@@ -457,6 +461,9 @@ def _pair_sums(i, pk: ti.template(), nbr: ti.template(), nnb: ti.template(), cor
     if ti.static(do_a):
         if ti.static(gradient):
             if ti.static(correction):
+                for a in ti.static(range(dim)):
+                    for b in ti.static(range(a)):
+                        lmat[a, b] = lmat[b, a]
                 det = lmat.determinant()
                 if ti.abs(det) > 1e-6 * lmat.norm_sqr() ** (0.5 * dim) and nnb[i] > dim:
                     grad = grad @ lmat.inverse()
