@@ -1,5 +1,6 @@
 """Small dense linear algebra inside kernels: eigen-decomposition of symmetric 1×1, 2×2 and 3×3 tensors,
-and the positive part of a symmetric tensor (the artificial stress).
+the positive part of a symmetric tensor (the artificial stress) and its largest eigenvalue alone (the largest
+principal stress of fracture, :func:`max_eigenvalue`: closed form, no iteration).
 
 Taichi's ``ti.sym_eig`` returns NaN for an exactly diagonal 2×2 matrix (a stress-free or axis-aligned
 particle), so taisph uses its own: the closed form in 2D and cyclic Jacobi rotations in 3D (Golub & Van
