@@ -7,7 +7,11 @@ Point masses feel and exert Newtonian gravity with a Plummer softening length ε
     A_k  += −G Σ_{l≠k} M_l (X_k − X_l) / (|X_k − X_l|² + ε_k² + ε_l²)^{3/2}
 
 so the forces are equal and opposite and total momentum is conserved.  There are few point masses, so
-the particle loop is parallel and the point-mass sums are reductions.
+the particle loop is parallel and the point-mass sums are reductions.  The reactions A_k are summed in a
+fixed order: per block of :data:`BLOCK` consecutive particles (one block per parallel iteration), then
+over the blocks serially.  An atomic add per particle, as before, made their last bits depend on how the
+threads happened to interleave (7 of 8 calls on 2e5 particles gave different bits with two threads), and a
+run with a star was then not repeatable bit for bit.
 """
 
 from dataclasses import dataclass, field
@@ -17,13 +21,14 @@ import taichi as ti
 
 from taisph.runtime import numpy_dtype
 
+BLOCK = 256   # particles per partial sum of the point masses' reactions
+
 
 @ti.kernel
 def _couple(x: ti.types.ndarray(), m: ti.types.ndarray(), n: ti.i32, px: ti.types.ndarray(),
             pm: ti.types.ndarray(), peps: ti.types.ndarray(), npm: ti.i32, G: float,
-            acc: ti.types.ndarray(), pot: ti.types.ndarray(), pacc: ti.types.ndarray()):
-    for k, a in ti.ndrange(npm, 3):
-        pacc[k, a] = 0.0
+            acc: ti.types.ndarray(), pot: ti.types.ndarray(), pblock: ti.types.ndarray(),
+            pacc: ti.types.ndarray()):
     for i in range(n):
         gi = ti.Vector([0.0, 0.0, 0.0])
         phi = 0.0
@@ -34,11 +39,25 @@ def _couple(x: ti.types.ndarray(), m: ti.types.ndarray(), n: ti.i32, px: ti.type
             inv3 = inv * inv * inv
             gi -= G * pm[k] * inv3 * d
             phi -= G * pm[k] * inv
-            for a in ti.static(range(3)):
-                ti.atomic_add(pacc[k, a], G * m[i] * inv3 * d[a])
         for a in ti.static(range(3)):
             acc[i, a] += gi[a]
         pot[i] += phi
+    # the reactions: A_k = G sum_i m_i (x_i - X_k) / (|x_i - X_k|^2 + eps_k^2)^(3/2), block by block
+    for b, k in ti.ndrange(pblock.shape[0], npm):
+        s = ti.Vector([0.0, 0.0, 0.0])
+        for i in range(b * BLOCK, ti.min((b + 1) * BLOCK, n)):
+            d = ti.Vector([x[i, 0] - px[k, 0], x[i, 1] - px[k, 1], x[i, 2] - px[k, 2]])
+            inv = 1.0 / ti.sqrt(d.norm_sqr() + peps[k] * peps[k])
+            s += m[i] * (inv * inv * inv) * d
+        for a in ti.static(range(3)):
+            pblock[b, k, a] = s[a]
+    for _ in range(1):   # serial: the blocks in order
+        for k in range(npm):
+            for a in ti.static(range(3)):
+                t = 0.0
+                for b in range(pblock.shape[0]):
+                    t += pblock[b, k, a]
+                pacc[k, a] = G * t
 
 
 @dataclass
@@ -77,7 +96,11 @@ class PointMasses:
         pacc = self._buf.get("acc")
         if pacc is None:
             pacc = self._buf["acc"] = ti.ndarray(real, shape=self.x.shape)
-        _couple(x, m, n, px, pm, pe, self.count, G, acc, pot, pacc)
+        nblock = max(1, -(-n // BLOCK))
+        pblock = self._buf.get("block")
+        if pblock is None or tuple(pblock.shape) != (nblock, self.count, 3):
+            pblock = self._buf["block"] = ti.ndarray(real, shape=(nblock, self.count, 3))
+        _couple(x, m, n, px, pm, pe, self.count, G, acc, pot, pblock, pacc)
         self.acc = pacc.to_numpy().astype(np.float64)
         for k in range(self.count):
             for j in range(self.count):
