@@ -127,9 +127,20 @@ def estimate_size(scenario: Scenario, source: str | None = None) -> SizeEstimate
         except ConfigError as exc:
             raise ConfigError(source, exc.key, exc.value, exc.reason) from None
         packing = {3: math.sqrt(2.0), 2: 2.0 / math.sqrt(3.0), 1: 1.0}[dim] if b.lattice == "hcp" else 1.0
-        n = packing * volume / spacing ** dim
-        counts.append((key, int(min(n, 1e300))))
+        counts.append((key, _lattice_sites(packing * volume, spacing, dim)))
     return SizeEstimate(counts, bytes_per_particle(dim, scenario.runtime.precision))
+
+
+def _lattice_sites(volume: float, spacing: float, dim: int) -> int:
+    """V / s^d, capped at 1e300, for any positive s: a spacing so large that s^d overflows (``**`` raises
+    for floats) holds no site, one so small that s^d underflows to 0 holds the cap."""
+    try:
+        cell = spacing ** dim
+    except OverflowError:
+        return 0
+    if cell == 0.0:
+        return int(1e300) if volume > 0.0 else 0
+    return int(min(volume / cell, 1e300))
 
 
 def _planet_mass(shape) -> float | None:

@@ -32,6 +32,9 @@ CASES = [
     ("overlapping bodies", lambda t: t.replace("center = [5.0, 0.0]", "center = [-4.0, 0.0]"), "bodies",
      "overlap"),
     ("bad override", None, "setup.spacing", "abc"),
+    # spacings whose square overflows or underflows a double (found by test_property_bigger_run)
+    ("huge spacing", lambda t: t.replace("spacing = 0.1", "spacing = 1e160"), "spacing", "1e+160"),
+    ("tiny spacing", lambda t: t.replace("spacing = 0.1", "spacing = 1e-200"), "spacing", "1e-200"),
 ]
 
 

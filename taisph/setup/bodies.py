@@ -313,7 +313,7 @@ def _fill_shape(shape: Shape, dim: int, kind: str, s: float, best_phase: bool) -
     for phase in range(n_phases(dim)) if best_phase else [None]:
         pts = lattice_points(kind, s, lo, hi, dim, phase=phase)
         pts = pts[shape.contains(pts)]
-        err = abs(len(pts) * vp - vol)
+        err = abs(len(pts) * vp - vol) if len(pts) else vol   # no point: the whole volume is missed
         if err < best_err:
             best, best_err = pts, err
     return best

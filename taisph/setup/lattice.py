@@ -54,13 +54,17 @@ def _check_spacing(spacing: float, key: str = "spacing") -> float:
 def particle_volume(kind: str, spacing: float, dim: int) -> float:
     """Volume per lattice point (area in 2D, length in 1D).
 
-    cubic: spacing**dim; hcp 3D: spacing**3/sqrt(2); hexagonal 2D: sqrt(3)/2 spacing**2.
+    cubic: spacing**dim; hcp 3D: spacing**3/sqrt(2); hexagonal 2D: sqrt(3)/2 spacing**2.  Formed by
+    multiplication, so a spacing whose power overflows gives inf (Python's float ``**`` would raise).
     """
     kind = normalize_kind(kind, dim)
     s = _check_spacing(spacing)
+    power = 1.0
+    for _ in range(dim):
+        power *= s
     if kind == "cubic":
-        return s**dim
-    return math.sqrt(3.0) / 2.0 * s**2 if dim == 2 else s**3 / math.sqrt(2.0)
+        return power
+    return math.sqrt(3.0) / 2.0 * power if dim == 2 else power / math.sqrt(2.0)
 
 
 def spacing_for_count(kind: str, n_target: int, volume: float, dim: int) -> float:
