@@ -171,8 +171,8 @@ def _set_key(data: dict, key: str, value) -> None:
     for part in parts[:-1]:
         if isinstance(node, list):
             idx = int(part)
-            if idx >= len(node):
-                return
+            if idx >= len(node) or not isinstance(node[idx], (dict, list)):
+                return   # past the end, or a scalar item (e.g. bodies = [true]): nothing to set below it
             node = node[idx]
         else:
             nxt = node.get(part)
