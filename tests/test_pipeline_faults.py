@@ -281,12 +281,19 @@ def _kill_in(stage: str, out: Path, straight, rng: np.random.Generator, env: dic
     proc, lines = _cli(out, *args, env=env)
     try:
         if stage == "sph":
-            # the SPH run: after output k (of 1, 2) and a random fraction of the time to the next one
+            # the SPH run: after output k (of 1, 2) and a random fraction (up to half) of the time to the next
+            # one, that time taken from this run's interval before output k, which the next may undercut (a
+            # fixed delay overshot the stage's end once the SPH loop became fast); after output 1 at once, as
+            # the interval before it holds the kernels' compilation
             k = int(rng.integers(1, 3))
             _wait_for(proc, lines, MARKS["sph"][0])
-            while proc.poll() is None and len(list_snapshots(out)) <= k:
+            seen: dict[int, float] = {}
+            while proc.poll() is None and (count := len(list_snapshots(out))) <= k:
+                seen.setdefault(count, time.monotonic())
                 time.sleep(0.005)
-            time.sleep(rng.uniform(0.0, 0.5))
+            now = time.monotonic()
+            interval = now - seen[k] if k >= 2 and k in seen else 0.0
+            time.sleep(rng.uniform(0.0, 0.5) * interval)
         else:
             _wait_for(proc, lines, MARKS[stage][0])
             took = straight[1].wall_s.get(stage, 0.5) if stage != "report" else 2.0
