@@ -54,6 +54,7 @@ from taisph.io import (
 )
 from taisph.io.conserved import DEFAULT_COLUMNS
 from taisph.io.snapshots import move_damaged_snapshots, snapshot_path
+from taisph.setup.lattice import particle_volume
 from taisph.setup.relax import relax_if_requested
 from taisph.setup.shapes import make_shape
 from taisph.simulation import Simulation
@@ -108,8 +109,9 @@ def bytes_per_particle(dim: int, precision: str) -> int:
 def estimate_size(scenario: Scenario, source: str | None = None) -> SizeEstimate:
     """Particles per body, from its shape's volume and its lattice spacing, before anything is built.
 
-    A cubic lattice of spacing s fills a volume V with V / s^d sites; a hexagonal close packing with
-    nearest-neighbour distance s has √2 / s³ sites per unit volume in 3D (2/√3 / s² in 2D).
+    A lattice fills a volume V with V / v_p sites, v_p the volume per lattice point of its kind and spacing
+    (:func:`taisph.setup.lattice.particle_volume`: s^d cubic, s³/√2 hcp in 3D, √3/2 s² in 2D), capped at
+    1e300: a spacing whose v_p overflows holds no site, one whose v_p underflows to 0 the cap.
     """
     dim = scenario.simulation.dim
     counts = []
@@ -126,21 +128,9 @@ def estimate_size(scenario: Scenario, source: str | None = None) -> SizeEstimate
             volume = make_shape(dict(b.shape), prefix=f"{key}.shape").volume(dim)
         except ConfigError as exc:
             raise ConfigError(source, exc.key, exc.value, exc.reason) from None
-        packing = {3: math.sqrt(2.0), 2: 2.0 / math.sqrt(3.0), 1: 1.0}[dim] if b.lattice == "hcp" else 1.0
-        counts.append((key, _lattice_sites(packing * volume, spacing, dim)))
+        vp = particle_volume(b.lattice, spacing, dim)
+        counts.append((key, int(min(volume / vp, 1e300)) if vp > 0.0 else int(1e300) if volume > 0.0 else 0))
     return SizeEstimate(counts, bytes_per_particle(dim, scenario.runtime.precision))
-
-
-def _lattice_sites(volume: float, spacing: float, dim: int) -> int:
-    """V / s^d, capped at 1e300, for any positive s: a spacing so large that s^d overflows (``**`` raises
-    for floats) holds no site, one so small that s^d underflows to 0 holds the cap."""
-    try:
-        cell = spacing ** dim
-    except OverflowError:
-        return 0
-    if cell == 0.0:
-        return int(1e300) if volume > 0.0 else 0
-    return int(min(volume / cell, 1e300))
 
 
 def _planet_mass(shape) -> float | None:
