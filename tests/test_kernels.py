@@ -68,14 +68,12 @@ def test_lattice_sum_3d(kind: str) -> None:
 
 @pytest.mark.parametrize("kind", KINDS)
 @pytest.mark.parametrize("dim", [1, 2, 3])
-@pytest.mark.parametrize("branchless", [False, True])
-def test_gradient_factor_is_dwdr_over_r(kind: str, dim: int, branchless: bool) -> None:
-    """The neighbour loops' form (W, (1/r) dW/dr from 1/h), with branches or with selects, is the same
-    function as W, dW/dr."""
+def test_gradient_factor_is_dwdr_over_r(kind: str, dim: int) -> None:
+    """The neighbour loops' form (W, (1/r) dW/dr from 1/h, with selects) is the same function as W, dW/dr."""
     h = 0.8
     r = np.linspace(0.0, 2.5 * h, 1001)
     w, dw = evaluate_kernel(kind, dim, r, h)
-    w2, f = evaluate_gradient_factor(kind, dim, r, h, branchless)
+    w2, f = evaluate_gradient_factor(kind, dim, r, h)
     np.testing.assert_allclose(w2, w, rtol=0.0, atol=1e-14 * w.max())
     np.testing.assert_allclose(f * r, dw, rtol=0.0, atol=1e-14 * np.abs(dw).max())
     assert np.all(f[r >= 2 * h] == 0.0) and np.all(w2[r >= 2 * h] == 0.0)

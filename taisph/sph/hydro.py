@@ -43,7 +43,7 @@ tensorial correction, the artificial stress and XSPH are compile-time switches o
 without them carries none of their code), as is the artificial-stress exponent n (n = 4 is two squarings,
 with no call to pow in the loop), and pass B's tensor form forms σ_i/ρ_i² ∇_i W_ij once for the
 momentum and the energy sums.  A pair's kernel is evaluated from 1/h_ij as W and (1/r) ∂W/∂r
-(:func:`taisph.sph.kernels.kernel_w_gradient_factor_branchless`), and the packed row holds 1/W(Δp, h): of the five
+(:func:`taisph.sph.kernels.kernel_w_gradient_factor`), and the packed row holds 1/W(Δp, h): of the five
 divisions on a pair's kernel and artificial-stress chain (r/h, σ/h^d, ·/h, ∂W/∂r / r, W/W(Δp)), which
 set the loop's speed more than its arithmetic does, one (1/h_ij) or two (1/r in the cubic spline's outer
 shell) are left.  The stress, the artificial stress and the packed stress columns come from one
@@ -55,7 +55,7 @@ passes at 1e-13 of each rate's scale).
 **Several entries per iteration, no branch per pair.**  The neighbour loop takes :data:`UNROLL` list entries per
 iteration (8 in 3D, 4 in 1D and 2D) and has no branch per pair: an entry outside the support 2h_ij (in the
 list's skin) or past the end of the list gets W_ij = ∇_i W_ij = 0 by a select and adds zeros, the kernel's
-pieces are selected (:func:`~taisph.sph.kernels.kernel_w_gradient_factor_branchless`), the viscosity is formed
+pieces are selected (:func:`~taisph.sph.kernels.kernel_w_gradient_factor`), the viscosity is formed
 of min(v_ij·x_ij, 0), and the artificial stress's 1/W(Δp_ij, h_ij) of a pair whose Δp or h differ from
 particle i's is selected too.  The pairs' geometry and kernels are then copies of the same straight-line code,
 which LLVM's SLP vectoriser packs into AVX2 operations on 4 doubles (square roots and divisions included), and
@@ -72,7 +72,7 @@ L_i = Σ_j V_j (x_j − x_i) ⊗ ∇_i W_ij, whose 6 upper sums are formed (~4 %
 
 import taichi as ti
 
-from taisph.sph.kernels import kernel_w, kernel_w_gradient_factor_branchless
+from taisph.sph.kernels import kernel_w, kernel_w_gradient_factor
 from taisph.sph.linalg import positive_part
 from taisph.sph.matparams import HAS_STRENGTH
 from taisph.sph.pairs import matrix_at, store_matrix, store_vector
@@ -135,7 +135,7 @@ def _pair(pk: ti.template(), xi, hi, j, valid, kind: ti.template(), dim: ti.temp
     hij = 0.5 * (hi + pk[j, ti.static(_o("h", dim))])
     inside = valid and r < 2.0 * hij
     # W and (1/r) ∂W/∂r from 1/h_ij: one division on the pair's dependency chain instead of four
-    w0, f = kernel_w_gradient_factor_branchless(r, 1.0 / hij, kind, dim)
+    w0, f = kernel_w_gradient_factor(r, 1.0 / hij, kind, dim)
     w = ti.select(inside, w0, 0.0)
     gw = ti.select(inside, f, 0.0) * xij   # F is finite at r = 0, where x_ij = 0
     return xij, r, hij, w, gw, inside
@@ -382,7 +382,7 @@ def _pair_add(pk: ti.template(), j, xij, r, hij, w, gw, inside, vi, hi, rhoi, ci
                 # 1/W(Δp, h_ij) of the pair: particle i's own value when h and Δp agree (0 where Δp ≥ 2h_ij,
                 # so that such a pair has f = 0 and no artificial stress)
                 same = dxj == dxi and pk[j, ti.static(_o("h", dim))] == hi
-                wdp, _ = kernel_w_gradient_factor_branchless(0.5 * (dxi + dxj), 1.0 / hij, kind, dim)
+                wdp, _ = kernel_w_gradient_factor(0.5 * (dxi + dxj), 1.0 / hij, kind, dim)
                 inv_wdp = ti.select(same, inv_wdpi, ti.select(wdp > 0.0, 1.0 / ti.select(wdp > 0.0, wdp, 1.0), 0.0))
                 f = w * inv_wdp
                 fn = 0.0

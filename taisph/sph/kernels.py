@@ -118,42 +118,16 @@ def _psi_dpsi_over_s(s, kind: ti.template(), dim: ti.template()):
 
 @ti.func
 def kernel_w_gradient_factor(r, inv_h, kind: ti.template(), dim: ti.template()):
-    """W(r, h) and F = (1/r) ∂W/∂r for ``inv_h`` = 1/h, so that ∇_i W_ij = F (x_i − x_j).
+    """W(r, h) and F = (1/r) ∂W/∂r for ``inv_h`` = 1/h, so that ∇_i W_ij = F (x_i − x_j); (0, 0) for q ≥ 2.
 
     The same functions as :func:`kernel_w_dwdr`, written with 1/h and without dividing by r where the
     kernel allows: for the cubic spline (1/r) ∂W/∂r = σ_d/h^(d+2) (−3 + 9/4 q) for q < 1 (finite at r = 0)
     and −σ_d/h^(d+1) · ¾ (2 − q)²/r for 1 ≤ q < 2 (r ≥ h there); for the Wendland kernels
     (1/r) ∂W/∂r = σ_d/H^(d+2) (1/s) dψ/ds with H = 2h, a polynomial in s.  The neighbour loops use it:
-    a pair then costs one division (1/r, outer shell of the cubic spline only) instead of four.
-    """
-    w = 0.0
-    f = 0.0
-    q = r * inv_h
-    if ti.static(kind == CUBIC_SPLINE):
-        norm = ti.static(sigma(CUBIC_SPLINE, dim)) * inv_h**dim
-        if q < 1.0:
-            w = norm * (1.0 - 1.5 * q * q + 0.75 * q**3)
-            f = norm * inv_h * inv_h * (-3.0 + 2.25 * q)
-        elif q < 2.0:
-            t = 2.0 - q
-            w = norm * 0.25 * t**3
-            f = -norm * inv_h * 0.75 * t * t / r
-    else:
-        if q < 2.0:
-            inv_big_h = 0.5 * inv_h
-            norm = ti.static(sigma(kind, dim)) * inv_big_h**dim
-            psi, g = _psi_dpsi_over_s(0.5 * q, kind, dim)
-            w = norm * psi
-            f = norm * inv_big_h * inv_big_h * g
-    return w, f
-
-
-@ti.func
-def kernel_w_gradient_factor_branchless(r, inv_h, kind: ti.template(), dim: ti.template()):
-    """:func:`kernel_w_gradient_factor` with selects instead of branches: the same pieces, each evaluated
-    and the one of q = r/h chosen, (0, 0) for q ≥ 2.  The outer shell's 1/r is taken of r where that piece
-    is chosen (r ≥ h there) and of 1 elsewhere, so that every piece is finite, also at r = 0.  For
-    neighbour loops whose iterations are interleaved (no branch per pair).
+    a pair then costs one division (1/r, outer shell of the cubic spline only) instead of four.  Written
+    with selects instead of branches (every piece evaluated, the one of q = r/h chosen; the outer shell's
+    1/r is taken of r where that piece is chosen and of 1 elsewhere, so that every piece is finite, also at
+    r = 0), so that a neighbour loop whose iterations are interleaved has no branch per pair.
     """
     q = r * inv_h
     w = 0.0
@@ -195,28 +169,22 @@ def _eval_kernel(r: ti.types.ndarray(), h: ti.types.ndarray(), w: ti.types.ndarr
 
 @ti.kernel
 def _eval_gradient_factor(r: ti.types.ndarray(), h: ti.types.ndarray(), w: ti.types.ndarray(),
-                          f: ti.types.ndarray(), kind: ti.template(), dim: ti.template(),
-                          branchless: ti.template()):
+                          f: ti.types.ndarray(), kind: ti.template(), dim: ti.template()):
     for i in range(r.shape[0]):
-        a, b = 0.0, 0.0
-        if ti.static(branchless):
-            a, b = kernel_w_gradient_factor_branchless(r[i], 1.0 / h[i], kind, dim)
-        else:
-            a, b = kernel_w_gradient_factor(r[i], 1.0 / h[i], kind, dim)
+        a, b = kernel_w_gradient_factor(r[i], 1.0 / h[i], kind, dim)
         w[i] = a
         f[i] = b
 
 
 def evaluate_gradient_factor(kind: str | int, dim: int, r: np.ndarray,
-                             h: float | np.ndarray, branchless: bool = False) -> tuple[np.ndarray, np.ndarray]:
-    """W and (1/r) dW/dr of :func:`kernel_w_gradient_factor` (or, with ``branchless``, of
-    :func:`kernel_w_gradient_factor_branchless`) on numpy arrays (tests)."""
+                             h: float | np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """W and (1/r) dW/dr of :func:`kernel_w_gradient_factor` on numpy arrays (tests)."""
     k = KERNEL_NAMES[kind] if isinstance(kind, str) else int(kind)
     r = np.ascontiguousarray(r, dtype=np.float64)
     hh = np.ascontiguousarray(np.broadcast_to(h, r.shape), dtype=np.float64)
     w = np.zeros_like(r)
     f = np.zeros_like(r)
-    _eval_gradient_factor(r, hh, w, f, k, int(dim), bool(branchless))
+    _eval_gradient_factor(r, hh, w, f, k, int(dim))
     return w, f
 
 
