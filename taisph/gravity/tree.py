@@ -824,7 +824,6 @@ _TL2 = _traceless_derived(SYM2, _S2)
 _TL3 = _traceless_derived(SYM3, _S3)
 _TL4 = _traceless_derived(SYM4, _S4)
 _TL5 = _traceless_derived(SYM5, _S5)
-_DELTA = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
 _PAIR = tuple(tuple(_S2[tuple(sorted((a, b)))] for b in range(3)) for a in range(3))
 L_COLS = 1 + 3 + 6 + 10 + 15 + 21     # a local expansion: P0 | A0 (3) | A1 (6) | A2 (10) | A3 (15) | A4 (21)
 
