@@ -18,6 +18,7 @@ import time
 import numpy as np
 
 REV = os.environ.get("REV", "main")
+REV_OLD_LOCAL = os.environ.get("OLD_LOCAL") == "1"   # REV predates local_kernel's traceless flag
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from git_module import module_at  # noqa: E402
 
@@ -40,7 +41,7 @@ def _walk_old(old, s, acc, pot) -> None:
                     s.quadrupole, s._asort, s._stats, tree.CPU_GRAIN)
     old.local_kernel(s._nsb, s._nchunk, s._xs, s._brow, s._bfirst, s._sbrow, s._sbb, s._skip, s._wnode, s._wmom,
                      s._lrow, s._lnext, s._lcount_s, s._lcount_b, s._lcap, s.eps ** 2, s.quadrupole, s._asort,
-                     tree.CPU_GRAIN)
+                     tree.CPU_GRAIN, *(() if REV_OLD_LOCAL else (s.eps == 0.0,)))
     old.scatter_kernel(n, s._ms, s._perm, s.G, s._asort, acc, pot, s._eblock, s._energy)
 
 
