@@ -1,13 +1,18 @@
 """SPH engine throughput: particle-steps per second of one full integrator step (neighbour search included).
 
     python benchmarks/bench_sph.py [--arch cpu|gpu] [--threads N] [--max-n 1000000] [--steps 5]
-        [--scheme rk2_adaptive|leapfrog] [--out FILE]
+        [--scheme rk2_adaptive|leapfrog] [--gravity-n N] [--out FILE]
 
 Prints JSON: the 2D rubber rings at ~17,600 particles, a 3D basalt sphere at ~100,000 particles, and the
 time per step of the 3D sphere for N = 1e4 ... max-n (to show linear scaling).  Each case runs 2 warm-up
 steps (compilation) before the timed steps.  One "step" is one accepted step of the integrator: with the
 default ``rk2_adaptive`` (Heun) 2 RHS evaluations, with ``--scheme leapfrog`` 1 (``rhs_evaluations`` in the
 output counts them); ``--scheme`` sets ``integrator.scheme`` of both cases.
+
+``--gravity-n N`` adds the issue-10 GPU row: the 3D basalt sphere of N particles with self-gravity (tree, the
+defaults of ``[gravity]``, G = 6.674e-11), its time per step, and the time of one gravity solve (tree build +
+walk, ``Simulation.gravity.compute`` on the state after the steps, median of 5 after the steps) against
+the time of one RHS evaluation (``--steps`` steps over ``rhs_evaluations``).
 """
 
 from __future__ import annotations
@@ -48,7 +53,7 @@ def rings(spacing: float, steps: int, scheme: str | None = None) -> dict:
             **_time_steps(sim, steps)}
 
 
-def basalt_sphere(n_target: int, steps: int, scheme: str | None = None) -> dict:
+def basalt_sphere(n_target: int, steps: int, scheme: str | None = None, gravity: bool = False) -> dict:
     from taisph.config import validate_scenario
     from taisph.simulation import Simulation
 
@@ -58,12 +63,27 @@ def basalt_sphere(n_target: int, steps: int, scheme: str | None = None) -> dict:
         "simulation": {"name": "bench", "dim": 3, "end_time": 1.0},
         "sph": {"tensorial_correction": True},
         **({"integrator": {"scheme": scheme}} if scheme else {}),
+        **({"gravity": {"enabled": True, "method": "tree"}} if gravity else {}),
         "bodies": [{"material": "basalt", "shape": {"type": "sphere", "radius": radius}, "spacing": spacing,
                     "spin": [0.0, 0.0, 100.0]}],
     }
     sim = Simulation(validate_scenario(data))
-    return {"case": "basalt_sphere_3d", "spacing": spacing, "scheme": sim.scenario.integrator.scheme,
-            **_time_steps(sim, steps)}
+    out = {"case": "basalt_sphere_3d_gravity" if gravity else "basalt_sphere_3d", "spacing": spacing,
+           "scheme": sim.scenario.integrator.scheme, **_time_steps(sim, steps)}
+    if gravity:
+        import taichi as ti
+
+        st = sim.state
+        ts = []
+        for _ in range(5):
+            ti.sync()
+            t0 = time.perf_counter()
+            sim.gravity.compute(st.x, st.m, st.sml, st.a_grav, st.pot)
+            ti.sync()
+            ts.append(time.perf_counter() - t0)
+        out["gravity_solve_s"] = float(np.median(ts))
+        out["s_per_rhs"] = out["wall_s"] / out["rhs_evaluations"]
+    return out
 
 
 def main() -> None:
@@ -74,6 +94,8 @@ def main() -> None:
     ap.add_argument("--max-n", type=float, default=1e6)
     ap.add_argument("--steps", type=int, default=5)
     ap.add_argument("--skip-scaling", action="store_true")
+    ap.add_argument("--gravity-n", type=float, default=0,
+                    help="also the 3D sphere of this many particles with self-gravity (0: not run)")
     ap.add_argument("--scheme", choices=("rk2_adaptive", "leapfrog"), default=None,
                     help="integrator.scheme of every case (default: each case's own, rk2_adaptive)")
     ap.add_argument("--out", type=Path)
@@ -101,6 +123,8 @@ def main() -> None:
             ns = np.array([p["n_particles"] for p in pts], dtype=float)
             ts = np.array([p["s_per_step"] for p in pts])
             result["scaling_exponent"] = float(np.polyfit(np.log(ns), np.log(ts), 1)[0])
+    if args.gravity_n:
+        result["basalt_gravity"] = basalt_sphere(int(args.gravity_n), args.steps, args.scheme, gravity=True)
     result["load_average_end"] = os.getloadavg()
     text = json.dumps(result, indent=2)
     print(text)

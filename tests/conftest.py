@@ -1,13 +1,19 @@
-"""Test configuration: one CPU, float64 Taichi runtime for the whole session."""
+"""Test configuration: one float64 Taichi runtime for the whole session, on the CPU.
+
+``TAISPH_TEST_ARCH=gpu`` (or cuda, vulkan, metal) runs the same tests on a GPU backend instead
+(``benchmarks/gpu_check.sh``); CI and the README's test command use the CPU.
+"""
 
 from __future__ import annotations
+
+import os
 
 import numpy as np
 import pytest
 
 import taisph.runtime as runtime
 
-runtime.init(arch="cpu", precision="f64")
+runtime.init(arch=os.environ.get("TAISPH_TEST_ARCH", "cpu"), precision="f64")
 
 
 @pytest.fixture
