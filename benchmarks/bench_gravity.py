@@ -6,10 +6,11 @@
 ``--peer``: taisph's TreeGravity (its defaults) against pytreegrav (``pip install .[bench]``; Accel,
 method "tree", theta 0.5, quadrupole off, parallel Numba) in one process on identical particles (Plummer
 sphere and uniform ball, N = 1e4, 1e5, 1e6 up to ``--max-n``, kernel softening h = 1.2 mean spacing,
-pytreegrav's softening = support 2h, the same M4 kernel): wall time of both (median of ``--repeat`` calls
-after a warm-up call that compiles, excluded), their ratio, RMS relative force error of both over
-``--targets`` random particles against each code's own exact sum (the two exact sums agree to 1e-13), and
-the time of a refit-only update against a full build.  The machine may be shared: medians, not minima.
+pytreegrav's softening = support 2h, the same M4 kernel): wall time of both (median and minimum of
+``--repeat`` calls after a warm-up call that compiles, excluded; the two codes called alternately, the order
+reversed every other round), their ratio, RMS relative force error of both over ``--targets`` random
+particles against each code's own exact sum (the two exact sums agree to 1e-13), and the time of a
+refit-only update against a full build.  The machine may be shared: the headline ratio is of the medians.
 
 Prints one JSON object.  Particles: a uniform-density sphere (random positions, a solid body as taisph
 simulates it), equal masses, kernel softening with h = 1.2 x the mean spacing, G = 1.  Times are the best
@@ -127,7 +128,7 @@ def _measure(n: int, args, rt, rng: np.random.Generator, direct_fit, notes: list
     x, m, h, acc, pot = _arrays(n, rng, rt.real)
     tg = TreeGravity(n, theta=args.theta, G=1.0, leaf_size=args.leaf_size, group_size=args.group_size,
                      local_ratio=args.local_ratio)
-    rep = args.repeat if n <= 100_000 else 1
+    rep = args.repeat if n <= 100_000 else min(args.repeat, 2)     # two alternated rounds at 1e6
     if rep > 1:
         tg.compute(x, m, h, acc, pot)             # warm-up: compiles what this size needs
     else:
@@ -255,6 +256,24 @@ def _median_time(fn, repeat: int, cpu: list | None = None) -> float:
     return float(np.median(ts))
 
 
+def _alternated(fns: dict, rounds: int) -> dict:
+    """Each function called once per round, the order reversed every other round (so that a slow drift of
+    a shared machine loads both alike): per name (median wall time, minimum wall time, median process CPU
+    time) of its ``rounds`` calls."""
+    ts: dict = {k: [] for k in fns}
+    cs: dict = {k: [] for k in fns}
+    names = list(fns)
+    for r in range(rounds):
+        for k in (names if r % 2 == 0 else names[::-1]):
+            ti.sync()
+            t0, c0 = time.perf_counter(), time.process_time()
+            fns[k]()
+            ti.sync()
+            ts[k].append(time.perf_counter() - t0)
+            cs[k].append(time.process_time() - c0)
+    return {k: (float(np.median(ts[k])), float(min(ts[k])), float(np.median(cs[k]))) for k in fns}
+
+
 def tuning_particles(n: int, ics: str):
     """The particles of ``gravity_tune.py`` / ``gravity_ab.py`` (as ``--peer``'s: Plummer or uniform ball,
     equal masses, h = 1.2 mean spacings) and the exact accelerations of 500 random ones (cached in /tmp by
@@ -280,7 +299,7 @@ def _rms_rel(a, a_ref) -> float:
 
 def _peer_row(n: int, ics: str, args) -> dict:
     """One (N, ICs) row of the pytreegrav comparison."""
-    rep = args.repeat if n <= 100_000 else 1
+    rep = args.repeat if n <= 100_000 else min(args.repeat, 2)     # two alternated rounds at 1e6
     rng = np.random.default_rng(1)
     xn = plummer_sphere(n, rng) if ics == "plummer" else uniform_sphere(n, rng)
     m = np.full(n, 1.0 / n)
@@ -291,8 +310,6 @@ def _peer_row(n: int, ics: str, args) -> dict:
     tg.build(xn, m, h)
     tg.walk(acc, pot)                                               # warm-up (compilation)
     load0 = os.getloadavg()[0]
-    cpu: list = []
-    t_tree = _median_time(lambda: (tg.build(xn, m, h), tg.walk(acc, pot)), rep, cpu)
     t_build = _median_time(lambda: tg.build(xn, m, h), rep)
     t_refit = _median_time(lambda: tg.update(xn, m, h), rep)        # unchanged positions: refits
     t_walk = _median_time(lambda: tg.walk(acc, pot), rep)
@@ -301,7 +318,8 @@ def _peer_row(n: int, ics: str, args) -> dict:
         return pytreegrav.Accel(xn[:k], m[:k], 2 * h[:k], theta=0.5, parallel=True, method="tree")
 
     ptg(2000)                                                       # warm-up (Numba compilation)
-    t_ptg = _median_time(ptg, rep, cpu)
+    timed = _alternated({"taisph": lambda: (tg.build(xn, m, h), tg.walk(acc, pot)), "pytreegrav": ptg}, rep)
+    (t_tree, t_tree_min, c_tree), (t_ptg, t_ptg_min, c_ptg) = timed["taisph"], timed["pytreegrav"]
     load1 = os.getloadavg()[0]
     n_mult, n_pair = tg.interactions()
     a_ptg = ptg()
@@ -311,11 +329,13 @@ def _peer_row(n: int, ics: str, args) -> dict:
     a_ref_ptg = pytreegrav.AccelTarget(xn[idx], xn, m, 2 * h[idx], 2 * h, method="bruteforce")
     return {
         "N": n, "ics": ics, "repeats": rep,
-        "taisph_s": t_tree, "taisph_build_s": t_build, "taisph_refit_s": t_refit,
+        "taisph_s": t_tree, "taisph_min_s": t_tree_min, "taisph_build_s": t_build, "taisph_refit_s": t_refit,
         "taisph_walk_s": t_walk, "taisph_rms_force_err": _rms_rel(acc[idx], a_ref),
-        "pytreegrav_s": t_ptg, "pytreegrav_rms_force_err": _rms_rel(a_ptg[idx], a_ref_ptg),
-        "speed_ratio": t_ptg / t_tree, "exact_sums_agree": _rms_rel(a_ref_ptg, a_ref),
-        "taisph_cpu_s": cpu[0], "pytreegrav_cpu_s": cpu[1], "cpu_ratio": cpu[1] / cpu[0],
+        "pytreegrav_s": t_ptg, "pytreegrav_min_s": t_ptg_min,
+        "pytreegrav_rms_force_err": _rms_rel(a_ptg[idx], a_ref_ptg),
+        "speed_ratio": t_ptg / t_tree, "speed_ratio_of_minima": t_ptg_min / t_tree_min,
+        "exact_sums_agree": _rms_rel(a_ref_ptg, a_ref),
+        "taisph_cpu_s": c_tree, "pytreegrav_cpu_s": c_ptg, "cpu_ratio": c_ptg / c_tree,
         "taisph_multipoles_per_particle": n_mult / n, "taisph_pairs_per_particle": n_pair / n,
         "taisph_local_terms_per_particle": tg.local_interactions() / n,
         "taisph_kernel_pairs_per_particle": tg.softened_pairs() / n,
@@ -340,8 +360,8 @@ def peer(args, rt) -> dict:
                    "quadrupole": not args.monopole, "local_ratio": args.local_ratio},
         "ics": "Plummer sphere (a = 1, r < 20) and uniform ball (R = 1), equal masses, kernel softening "
                "h = 1.2 (4 pi / 3 N)^(1/3)",
-        "timing": f"wall clock, median of {args.repeat} calls (1 above N = 1e5) after a warm-up call; "
-                  "shared machine",
+        "timing": f"wall clock, median (and minimum) of {args.repeat} calls (2 above N = 1e5) after a warm-up "
+                  "call, the two codes called alternately (the order reversed every other round); shared machine",
         "speed_ratio": "pytreegrav_s / taisph_s (> 1: taisph faster); taisph_s = build + walk; cpu_ratio the "
                        "same for the process CPU time of the calls (all threads; steadier on a loaded machine)",
         "threads": args.threads or os.cpu_count(), "load_average_1min_start_end": [load_start, os.getloadavg()[0]],
