@@ -128,7 +128,7 @@ def _measure(n: int, args, rt, rng: np.random.Generator, direct_fit, notes: list
     x, m, h, acc, pot = _arrays(n, rng, rt.real)
     tg = TreeGravity(n, theta=args.theta, G=1.0, leaf_size=args.leaf_size, group_size=args.group_size,
                      local_ratio=args.local_ratio)
-    rep = args.repeat if n <= 100_000 else min(args.repeat, 2)     # two alternated rounds at 1e6
+    rep = args.repeat if n <= 100_000 else 1
     if rep > 1:
         tg.compute(x, m, h, acc, pot)             # warm-up: compiles what this size needs
     else:
