@@ -34,8 +34,8 @@ PYTREEGRAV_ERR_4000 = {"plummer": 1.17e-3, "ball": 3.17e-3}
 def test_default_accuracy_vs_direct(ics):
     """At the default (theta, group, leaf) the RMS relative force error stays below pytreegrav's at
     theta = 0.5 on the same particles (PYTREEGRAV_ERR_4000; the contract of benchmarks/README.md), and the
-    potential error below 2e-4.  Kernel softening, h = 1.2 spacing.  (Measured at the defaults (0.6, 32, 4):
-    3.6e-4 Plummer, 6.9e-4 ball.)"""
+    potential error below 2e-4.  Kernel softening, h = 1.2 spacing.  (Measured at the defaults (0.6, 48, 4):
+    3.5e-4 Plummer, 7.7e-4 ball; with groups of 32, 4.3e-4 and 9.0e-4.)"""
     rng = np.random.default_rng(3)
     n = 4000
     x = plummer_sphere(n, rng) if ics == "plummer" else uniform_ball(n, rng)

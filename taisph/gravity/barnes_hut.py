@@ -13,7 +13,8 @@ from taisph.gravity import morton, tree
 from taisph.gravity._common import as_output, check_common, prepare_inputs, resolve_n
 
 THETA = 0.6          # default opening angle (group walk: error <= pytreegrav's at theta = 0.5)
-GROUP_SIZE = 32      # particles per walk group (bucket)
+GROUP_SIZE = 48      # at most this many particles per walk group (bucket); 32 before the eleventh session:
+#                      48 is 1-15 % faster at 6.6e3-1e6 particles at equal or lower error (benchmarks/README.md)
 LEAF_SIZE = 4        # an opened node with at most this many particles is summed pair by pair
 LOCAL_RATIO = 0.95   # local-expansion opening angle theta_L = LOCAL_RATIO x theta (0: no local expansions)
 THETA_L_MAX = 0.7    # ... at most this (the expansion converges for theta_L < 1)
@@ -80,7 +81,7 @@ class TreeGravity:
     opens every node (exact direct summation); ``group_size = 1`` is the classical per-particle walk.  Softening as in
     :class:`taisph.gravity.DirectGravity`.  Only the first ``n`` entries of the arrays are used; ``capacity``
     bounds n and sizes the internal arrays.
-    Defaults (theta, group_size, leaf_size, local_ratio) = (0.6, 32, 4, 0.95): RMS force error below
+    Defaults (theta, group_size, leaf_size, local_ratio) = (0.6, 48, 4, 0.95): RMS force error below
     pytreegrav's at theta = 0.5 on the same particles (benchmarks/README.md).
     """
 
