@@ -13,7 +13,7 @@ from taisph.gravity import morton, tree
 from taisph.gravity._common import as_output, check_common, prepare_inputs, resolve_n
 
 THETA = 0.6          # default opening angle (group walk: error <= pytreegrav's at theta = 0.5)
-GROUP_SIZE = 48      # at most this many particles per walk group (bucket); 32 before the eleventh session:
+GROUP_SIZE = 48      # at most this many particles per walk group (bucket); 32 until 2026-12-23:
 #                      48 is 1-15 % faster at 6.6e3-1e6 particles at equal or lower error (benchmarks/README.md)
 LEAF_SIZE = 4        # an opened node with at most this many particles is summed pair by pair
 LOCAL_RATIO = 0.95   # local-expansion opening angle theta_L = LOCAL_RATIO x theta (0: no local expansions)
