@@ -829,6 +829,20 @@ L_COLS = 1 + 3 + 6 + 10 + 15 + 21     # a local expansion: P0 | A0 (3) | A1 (6) 
 
 
 @ti.func
+def _delta_sum(v, i: ti.template(), l: ti.template(), m: ti.template()):
+    """delta_il v_m + delta_im v_l + delta_lm v_i for the static indices (i, l, m): only the deltas that hold
+    are written (the M2L's quadrupole terms, :func:`_m2l`)."""
+    s = 0.0
+    if ti.static(i == l):
+        s += v[m]
+    if ti.static(i == m):
+        s += v[l]
+    if ti.static(l == m):
+        s += v[i]
+    return s
+
+
+@ti.func
 def _m2l(loc, lrow: ti.template(), start, cnt, cx, cy, cz, wnode: ti.template(), wmom: ti.template(), eps2,
          quad: ti.template(), traceless: ti.template()):
     """Local expansion about the group centre c of the cnt nodes (com, mass, I) in the DFS rows
@@ -978,24 +992,10 @@ def _m2l(loc, lrow: ti.template(), start, cnt, cx, cy, cz, wnode: ti.template(),
                     s9 = tr * y3[k] + 2.0 * (ir[i] * y2[_PAIR[l][mm]] + ir[l] * y2[_PAIR[i][mm]]
                                              + ir[mm] * y2[_PAIR[i][l]])
                     if ti.static(i == l or i == mm or l == mm):
-                        sd = 0.0
-                        if ti.static(i == l):
-                            sd += r[mm]
-                        if ti.static(i == mm):
-                            sd += r[l]
-                        if ti.static(l == mm):
-                            sd += r[i]
-                        s9 += rir * sd
+                        s9 += rir * _delta_sum(r, i, l, mm)
                     s7 = tm[_PAIR[l][mm]] * r[i] + tm[_PAIR[i][mm]] * r[l] + tm[_PAIR[i][l]] * r[mm]
                     if ti.static(i == l or i == mm or l == mm):
-                        si = 0.0
-                        if ti.static(l == mm):
-                            si += ir[i]
-                        if ti.static(i == mm):
-                            si += ir[l]
-                        if ti.static(i == l):
-                            si += ir[mm]
-                        s7 += 2.0 * si
+                        s7 += 2.0 * _delta_sum(ir, i, l, mm)
                     a2[k] += q11r * y3[k] + q9 * s9 + q7 * s7
         loc += ti.Vector([p0] + [a0[d] for d in ti.static(range(3))] + [a1[q] for q in ti.static(range(6))]
                          + [a2[q] for q in ti.static(range(10))] + [a3[q] for q in ti.static(range(15))]
