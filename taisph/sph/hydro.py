@@ -143,11 +143,8 @@ def _pair(pk: ti.template(), xi, hi, j, valid, kind: ti.template(), dim: ti.temp
 
 @ti.func
 def _inverse_or_zero(w):
-    """1/w for w > 0, else 0."""
-    inv = 0.0
-    if w > 0.0:
-        inv = 1.0 / w
-    return inv
+    """1/w for w > 0, else 0; with selects (no branch), so that the neighbour loop may use it."""
+    return ti.select(w > 0.0, 1.0 / ti.select(w > 0.0, w, 1.0), 0.0)
 
 
 @ti.kernel
@@ -383,7 +380,7 @@ def _pair_add(pk: ti.template(), j, xij, r, hij, w, gw, inside, vi, hi, rhoi, ci
                 # so that such a pair has f = 0 and no artificial stress)
                 same = dxj == dxi and pk[j, ti.static(_o("h", dim))] == hi
                 wdp, _ = kernel_w_gradient_factor(0.5 * (dxi + dxj), 1.0 / hij, kind, dim)
-                inv_wdp = ti.select(same, inv_wdpi, ti.select(wdp > 0.0, 1.0 / ti.select(wdp > 0.0, wdp, 1.0), 0.0))
+                inv_wdp = ti.select(same, inv_wdpi, _inverse_or_zero(wdp))
                 f = w * inv_wdp
                 fn = 0.0
                 if ti.static(art_n == 4.0):
