@@ -71,17 +71,10 @@ def basalt_sphere(n_target: int, steps: int, scheme: str | None = None, gravity:
     out = {"case": "basalt_sphere_3d_gravity" if gravity else "basalt_sphere_3d", "spacing": spacing,
            "scheme": sim.scenario.integrator.scheme, **_time_steps(sim, steps)}
     if gravity:
-        import taichi as ti
+        from bench_gravity import _median_time
 
         st = sim.state
-        ts = []
-        for _ in range(5):
-            ti.sync()
-            t0 = time.perf_counter()
-            sim.gravity.compute(st.x, st.m, st.sml, st.a_grav, st.pot)
-            ti.sync()
-            ts.append(time.perf_counter() - t0)
-        out["gravity_solve_s"] = float(np.median(ts))
+        out["gravity_solve_s"] = _median_time(lambda: sim.gravity.compute(st.x, st.m, st.sml, st.a_grav, st.pot), 5)
         out["s_per_rhs"] = out["wall_s"] / out["rhs_evaluations"]
     return out
 

@@ -129,7 +129,8 @@ def estimate_size(scenario: Scenario, source: str | None = None) -> SizeEstimate
         except ConfigError as exc:
             raise ConfigError(source, exc.key, exc.value, exc.reason) from None
         vp = particle_volume(b.lattice, spacing, dim)
-        counts.append((key, int(min(volume / vp, 1e300)) if vp > 0.0 else int(1e300) if volume > 0.0 else 0))
+        sites = volume / vp if vp > 0.0 else (math.inf if volume > 0.0 else 0.0)
+        counts.append((key, int(min(sites, 1e300))))
     return SizeEstimate(counts, bytes_per_particle(dim, scenario.runtime.precision))
 
 
