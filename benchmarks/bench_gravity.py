@@ -43,7 +43,7 @@ with contextlib.redirect_stdout(sys.stderr):      # Taichi prints its banner on 
 
     import taisph.runtime as runtime
     from taisph.gravity import DirectGravity, TreeGravity
-    from taisph.gravity.barnes_hut import GROUP_SIZE, LEAF_SIZE, LOCAL_RATIO, THETA
+    from taisph.gravity.barnes_hut import GROUP_SIZE, LEAF_SIZE, LIST_PRECISION, LOCAL_RATIO, THETA
     from taisph.gravity.softening import KERNEL, pair
 
 NS = (1_000, 3_000, 10_000, 30_000, 100_000, 300_000, 1_000_000)
@@ -127,7 +127,7 @@ def _measure(n: int, args, rt, rng: np.random.Generator, direct_fit, notes: list
     """One row of the table: tree build/walk times and errors, direct time (measured or extrapolated)."""
     x, m, h, acc, pot = _arrays(n, rng, rt.real)
     tg = TreeGravity(n, theta=args.theta, G=1.0, leaf_size=args.leaf_size, group_size=args.group_size,
-                     local_ratio=args.local_ratio)
+                     local_ratio=args.local_ratio, list_precision=args.list_precision)
     rep = args.repeat if n <= 100_000 else 1
     if rep > 1:
         tg.compute(x, m, h, acc, pot)             # warm-up: compiles what this size needs
@@ -168,6 +168,8 @@ def main() -> None:
     ap.add_argument("--local-ratio", type=float, default=LOCAL_RATIO,
                     help="local-expansion opening angle over theta (0: no local expansions)")
     ap.add_argument("--monopole", action="store_true", help="taisph without quadrupoles")
+    ap.add_argument("--list-precision", default=LIST_PRECISION, choices=["f64", "f32"],
+                    help="TreeGravity's list_precision (the interaction lists' arithmetic)")
     ap.add_argument("--peer", action="store_true", help="compare with pytreegrav (see the module docstring)")
     ap.add_argument("--out", default=None, help="also write the JSON to this file")
     ap.add_argument("--direct-max-n", type=float, default=3e4)
@@ -297,28 +299,31 @@ def _rms_rel(a, a_ref) -> float:
     return float(np.sqrt(np.mean(np.sum((a - a_ref) ** 2, axis=1) / np.sum(a_ref ** 2, axis=1))))
 
 
-def _peer_row(n: int, ics: str, args) -> dict:
-    """One (N, ICs) row of the pytreegrav comparison."""
+def _peer_row(n: int, ics: str, args, rt) -> dict:
+    """One (N, ICs) row of the pytreegrav comparison.  pytreegrav gets the particles in float64; taisph
+    gets them, and returns its forces, in the runtime's precision (``--precision``)."""
     rep = args.repeat if n <= 100_000 else min(args.repeat, 2)     # two alternated rounds at 1e6
     rng = np.random.default_rng(1)
     xn = plummer_sphere(n, rng) if ics == "plummer" else uniform_sphere(n, rng)
     m = np.full(n, 1.0 / n)
     h = np.full(n, 1.2 * (4.0 * math.pi / 3.0 / n) ** (1.0 / 3.0))
-    acc, pot = np.zeros((n, 3)), np.zeros(n)
+    real = np.float32 if rt.real == ti.f32 else np.float64
+    xt, mt, ht = xn.astype(real), m.astype(real), h.astype(real)
+    acc, pot = np.zeros((n, 3), real), np.zeros(n, real)
     tg = TreeGravity(n, theta=args.theta, G=1.0, leaf_size=args.leaf_size, group_size=args.group_size,
-                     quadrupole=not args.monopole, local_ratio=args.local_ratio)
-    tg.build(xn, m, h)
+                     quadrupole=not args.monopole, local_ratio=args.local_ratio, list_precision=args.list_precision)
+    tg.build(xt, mt, ht)
     tg.walk(acc, pot)                                               # warm-up (compilation)
     load0 = os.getloadavg()[0]
-    t_build = _median_time(lambda: tg.build(xn, m, h), rep)
-    t_refit = _median_time(lambda: tg.update(xn, m, h), rep)        # unchanged positions: refits
+    t_build = _median_time(lambda: tg.build(xt, mt, ht), rep)
+    t_refit = _median_time(lambda: tg.update(xt, mt, ht), rep)      # unchanged positions: refits
     t_walk = _median_time(lambda: tg.walk(acc, pot), rep)
 
     def ptg(k=n):
         return pytreegrav.Accel(xn[:k], m[:k], 2 * h[:k], theta=0.5, parallel=True, method="tree")
 
     ptg(2000)                                                       # warm-up (Numba compilation)
-    timed = _alternated({"taisph": lambda: (tg.build(xn, m, h), tg.walk(acc, pot)), "pytreegrav": ptg}, rep)
+    timed = _alternated({"taisph": lambda: (tg.build(xt, mt, ht), tg.walk(acc, pot)), "pytreegrav": ptg}, rep)
     (t_tree, t_tree_min, c_tree), (t_ptg, t_ptg_min, c_ptg) = timed["taisph"], timed["pytreegrav"]
     load1 = os.getloadavg()[0]
     n_mult, n_pair = tg.interactions()
@@ -351,11 +356,11 @@ def peer(args, rt) -> dict:
     load_start = os.getloadavg()[0]
     for n in (k for k in (10_000, 100_000, 1_000_000) if args.min_n <= k <= args.max_n):
         for ics in ("plummer", "uniform"):
-            rows.append(_peer_row(n, ics, args))
+            rows.append(_peer_row(n, ics, args, rt))
             print(json.dumps(rows[-1]), file=sys.stderr, flush=True)
     return {
-        "device": rt.describe(), "peer": f"pytreegrav {version('pytreegrav')}, theta 0.5, method tree, "
-        "monopole, parallel (Numba threads)",
+        "device": rt.describe(), "precision": args.precision, "list_precision": args.list_precision,
+        "peer": f"pytreegrav {version('pytreegrav')}, theta 0.5, method tree, monopole, parallel (Numba threads)",
         "taisph": {"theta": args.theta, "group_size": args.group_size, "leaf_size": args.leaf_size,
                    "quadrupole": not args.monopole, "local_ratio": args.local_ratio},
         "ics": "Plummer sphere (a = 1, r < 20) and uniform ball (R = 1), equal masses, kernel softening "
