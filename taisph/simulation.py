@@ -144,7 +144,8 @@ class Simulation:
             raise ConfigError(self.source, "gravity.enabled", True, "self-gravity needs simulation.dim = 3")
         kw = dict(G=g.G, softening=g.softening, eps=g.eps)
         if g.method == "tree":
-            kw.update(theta=g.theta, quadrupole=g.quadrupole, rebuild_interval=g.rebuild_interval)
+            kw.update(theta=g.theta, quadrupole=g.quadrupole, rebuild_interval=g.rebuild_interval,
+                      list_precision=g.list_precision)
         return gravity_solver(g.method, self.n, **kw)
 
     def _make_point_masses(self):

@@ -425,9 +425,53 @@ def copy_positions_kernel(n: ti.i32, xs: ti.types.ndarray(), xref: ti.types.ndar
         xref[k, d] = xs[k, d]
 
 
+SUPPORT_MARGIN = 1e-5   # relative widening of the kernel support in the f32 lists' split (see _beyond_support)
 M_COLS = 10    # a multipole entry of the interaction list (a column of mlist): com (3) | mass | I (6)
 P_COLS = 5     # a particle entry (a column of plist): x (3) | m | h
 ENERGY_BLOCK = 256
+
+
+# -- the interaction lists' precision --------------------------------------------------------------------
+#
+# The walk's lists (multipoles, particles) and their sums are f64, or f32 (TreeGravity's default,
+# ``list_precision``): then every list entry is stored relative to the group's centre c and in the walk's
+# units (lengths in l, the root box's largest side; masses in M, the root's mass), so that f32 holds it
+# without overflow for any SI bodies (I ~ M R^2 ~ 1e38 kg m^2 for a planet would not fit) and with the
+# resolution of the separations; the sums are made in f32 and added to the f64 accelerations, times G-free
+# units M/l^2 (acceleration) and M/l (potential).  The tree, the walk's decisions and the local expansions
+# stay f64.
+
+@ti.func
+def _k(v, dt: ti.template()):
+    """The constant v in the lists' precision dt (a Python float is f64 in a kernel, and would promote)."""
+    return ti.cast(v, dt)
+
+
+@ti.func
+def _rel(v, c, inv_l, dt: ti.template()):
+    """A coordinate as the lists hold it: v itself (f64), or (v - c)/l in f32."""
+    if ti.static(dt == ti.f32):
+        return ti.cast((v - c) * inv_l, dt)
+    else:
+        return v
+
+
+@ti.func
+def _scaled(v, inv_unit, dt: ti.template()):
+    """A length (inv_unit = 1/l) or a mass (1/M) as the lists hold it: v (f64), or v / unit in f32."""
+    if ti.static(dt == ti.f32):
+        return ti.cast(v * inv_unit, dt)
+    else:
+        return v
+
+
+@ti.func
+def _unscaled(v, fac, dt: ti.template()):
+    """A list sum back in the units of the state (f64): v (f64), or fac v for f32 sums."""
+    if ti.static(dt == ti.f32):
+        return fac * ti.cast(v, ti.f64)
+    else:
+        return v
 
 
 @ti.func
@@ -445,31 +489,34 @@ def _clear_of(lo, hi, sup, cur, wnode: ti.template(), mode: ti.template()):
 
 
 @ti.func
-def _put_node(lst: ti.template(), e, cur, com, wnode: ti.template(), wmom: ti.template(), quad: ti.template()):
+def _put_node(lst: ti.template(), e, cur, com, wnode: ti.template(), wmom: ti.template(), quad: ti.template(),
+              cen, inv_l, inv_m, dt: ti.template()):
     """Write node ``cur`` (com, mass and, with ``quad``, its second moment) as column ``e`` of a multipole
-    list (layout M_COLS)."""
+    list (layout M_COLS), in the lists' precision dt (f32: com relative to the group centre ``cen`` in
+    units of l, mass in M, I in M l^2)."""
     for d in ti.static(range(3)):
-        lst[d, e] = com[d]
-    lst[3, e] = wnode[cur, W_MASS]
+        lst[d, e] = _rel(com[d], cen[d], inv_l, dt)
+    lst[3, e] = _scaled(wnode[cur, W_MASS], inv_m, dt)
     if ti.static(quad):
         for q in ti.static(range(6)):
-            lst[4 + q, e] = wmom[cur, q]
+            lst[4 + q, e] = _scaled(wmom[cur, q], inv_m * inv_l * inv_l, dt)
 
 
 @ti.func
-def _mult_sum(px, py, pz, mbase, nm, mlist: ti.template(), eps2, quad: ti.template()):
+def _mult_sum(px, py, pz, mbase, nm, mlist: ti.template(), eps2, quad: ti.template(), dt: ti.template()):
     """(a_x, a_y, a_z, phi) at (px, py, pz) of the nm multipoles mlist[:, mbase:mbase+nm] (monopole +
-    quadrupole, see :func:`_multipole`): a branch-free loop over contiguous columns (SIMD)."""
-    ax = 0.0
-    ay = 0.0
-    az = 0.0
-    phi = 0.0
+    quadrupole, see :func:`_multipole`): a branch-free loop over contiguous columns (SIMD), in the lists'
+    precision dt."""
+    ax = _k(0.0, dt)
+    ay = _k(0.0, dt)
+    az = _k(0.0, dt)
+    phi = _k(0.0, dt)
     for e in range(mbase, mbase + nm):
         rx = px - mlist[0, e]
         ry = py - mlist[1, e]
         rz = pz - mlist[2, e]
         mass = mlist[3, e]
-        inv = 1.0 / ti.sqrt(rx * rx + ry * ry + rz * rz + eps2)
+        inv = _k(1.0, dt) / ti.sqrt(rx * rx + ry * ry + rz * rz + eps2)
         inv2 = inv * inv
         inv3 = inv * inv2
         phi -= mass * inv
@@ -487,9 +534,9 @@ def _mult_sum(px, py, pz, mbase, nm, mlist: ti.template(), eps2, quad: ti.templa
             rir = rx * irx + ry * iry + rz * irz
             tr = ixx + iyy + izz
             inv5 = inv3 * inv2
-            phi += 0.5 * (tr * inv3 - 3.0 * rir * inv5)
-            c = inv5 * (1.5 * tr - 7.5 * rir * inv2) - gm
-            t5 = 3.0 * inv5
+            phi += _k(0.5, dt) * (tr * inv3 - _k(3.0, dt) * rir * inv5)
+            c = inv5 * (_k(1.5, dt) * tr - _k(7.5, dt) * rir * inv2) - gm
+            t5 = _k(3.0, dt) * inv5
             ax += c * rx + t5 * irx
             ay += c * ry + t5 * iry
             az += c * rz + t5 * irz
@@ -501,19 +548,20 @@ def _mult_sum(px, py, pz, mbase, nm, mlist: ti.template(), eps2, quad: ti.templa
 
 
 @ti.func
-def _newton_sum(px, py, pz, base, cnt, lst: ti.template()):
+def _newton_sum(px, py, pz, base, cnt, lst: ti.template(), dt: ti.template()):
     """(a_x, a_y, a_z, phi) at (px, py, pz) of the cnt point masses lst[0:4, base:base+cnt] (x, y, z, m), all
-    outside the kernel support: -m r/r^3, -m/r (the far branch of :func:`_pair_kernel_branchless`)."""
-    ax = 0.0
-    ay = 0.0
-    az = 0.0
-    phi = 0.0
+    outside the kernel support: -m r/r^3, -m/r (the far branch of :func:`_pair_kernel_branchless`), in
+    the lists' precision dt."""
+    ax = _k(0.0, dt)
+    ay = _k(0.0, dt)
+    az = _k(0.0, dt)
+    phi = _k(0.0, dt)
     for e in range(base, base + cnt):
         rx = px - lst[0, e]
         ry = py - lst[1, e]
         rz = pz - lst[2, e]
         mj = lst[3, e]
-        inv_r = 1.0 / ti.sqrt(rx * rx + ry * ry + rz * rz)
+        inv_r = _k(1.0, dt) / ti.sqrt(rx * rx + ry * ry + rz * rz)
         f = inv_r * inv_r * inv_r
         ax -= mj * f * rx
         ay -= mj * f * ry
@@ -537,19 +585,25 @@ def _box_of(lo, hi, xs: ti.template(), hs: ti.template()):
 
 
 @ti.func
-def _beyond_support(qx, qy, qz, qh, blo, bhi, hb):
-    """dist(x_j, box)^2 > (h_b + h_j)^2: source j is outside the kernel support of every particle of the box."""
-    dx = ti.max(blo[0] - qx, 0.0) + ti.max(qx - bhi[0], 0.0)
-    dy = ti.max(blo[1] - qy, 0.0) + ti.max(qy - bhi[1], 0.0)
-    dz = ti.max(blo[2] - qz, 0.0) + ti.max(qz - bhi[2], 0.0)
+def _beyond_support(qx, qy, qz, qh, blo, bhi, hb, dt: ti.template()):
+    """dist(x_j, box)^2 > (h_b + h_j)^2: source j is outside the kernel support of every particle of the box
+    (in the lists' precision dt; with f32 the support is widened by SUPPORT_MARGIN, so that rounding can
+    only send a pair that is just outside to the kernel list, never one inside to the Newtonian list)."""
+    zero = _k(0.0, dt)
+    dx = ti.max(blo[0] - qx, zero) + ti.max(qx - bhi[0], zero)
+    dy = ti.max(blo[1] - qy, zero) + ti.max(qy - bhi[1], zero)
+    dz = ti.max(blo[2] - qz, zero) + ti.max(qz - bhi[2], zero)
     sup = hb + qh
+    if ti.static(dt == ti.f32):
+        sup *= _k(1.0 + SUPPORT_MARGIN, dt)
     return dx * dx + dy * dy + dz * dz > sup * sup
 
 
 @ti.func
 def _flush(mbase, pbase, nm, npr, lo, hi, xs: ti.template(), hs: ti.template(), mlist: ti.template(),
            plist: ti.template(), pidx: ti.template(), slist: ti.template(), sidx: ti.template(), sub,
-           eps2, mode: ti.template(), quad: ti.template(), asort: ti.template()):
+           eps2, mode: ti.template(), quad: ti.template(), asort: ti.template(), cen, inv_l, a_fac, p_fac,
+           dt: ti.template()):
     """Evaluate an interaction list (nm multipoles, npr source particles) for the bucket particles lo..hi-1;
     returns the pairs summed with the softening kernel and all pairs, summed over the particles.
 
@@ -569,13 +623,21 @@ def _flush(mbase, pbase, nm, npr, lo, hi, xs: ti.template(), hs: ti.template(), 
     with -m r/r^3, -m/r (:func:`_newton_sum`, the expressions of the far branch of
     :func:`_pair_kernel_branchless`, so the same bits per pair) and only K1 with the kernel: every pair
     within the support is still summed with the kernel, and the order of every sum is fixed.
+
+    In the lists' precision ``dt``: with f32 the targets, the boxes and the smoothing lengths are taken
+    relative to the bucket centre ``cen`` in units of l (``inv_l`` = 1/l, as the walk wrote the lists) and
+    each particle's sums, made in f32, are added to ``asort`` times ``a_fac`` = M/l^2 (acceleration) and
+    ``p_fac`` = M/l (potential); with f64 all of these are the identity and the code is the former one.
     """
     nsoft = 0
     npair = 0
     if ti.static(mode == KERNEL):
         kbase = pbase + slist.shape[1] // 2
         # level 0, the whole bucket: plist -> Newtonian N0 (slist from pbase) | kernel K0 (slist from kbase)
-        blo, bhi, hb = _box_of(lo, hi, xs, hs)
+        blo64, bhi64, hb64 = _box_of(lo, hi, xs, hs)
+        blo = _rel(blo64, cen, inv_l, dt)
+        bhi = _rel(bhi64, cen, inv_l, dt)
+        hb = _scaled(hb64, inv_l, dt)
         n0 = 0
         k0 = 0
         for e in range(pbase, pbase + npr):
@@ -584,7 +646,7 @@ def _flush(mbase, pbase, nm, npr, lo, hi, xs: ti.template(), hs: ti.template(), 
             qz = plist[2, e]
             qm = plist[3, e]
             qh = plist[4, e]
-            far = _beyond_support(qx, qy, qz, qh, blo, bhi, hb)
+            far = _beyond_support(qx, qy, qz, qh, blo, bhi, hb, dt)
             en = pbase + n0
             ek = kbase + k0
             slist[0, en] = qx
@@ -604,7 +666,10 @@ def _flush(mbase, pbase, nm, npr, lo, hi, xs: ti.template(), hs: ti.template(), 
             # level 1, a sub-group: K0 -> Newtonian N1 (plist from pbase) | kernel K1 (plist down from pend)
             g0 = lo + gi * sub
             g1 = ti.min(g0 + sub, hi)
-            glo, ghi, hg = _box_of(g0, g1, xs, hs)
+            glo64, ghi64, hg64 = _box_of(g0, g1, xs, hs)
+            glo = _rel(glo64, cen, inv_l, dt)
+            ghi = _rel(ghi64, cen, inv_l, dt)
+            hg = _scaled(hg64, inv_l, dt)
             nn = 0
             nk = 0
             for e in range(kbase, kbase + k0):
@@ -613,7 +678,7 @@ def _flush(mbase, pbase, nm, npr, lo, hi, xs: ti.template(), hs: ti.template(), 
                 qz = slist[2, e]
                 qm = slist[3, e]
                 qh = slist[4, e]
-                far = _beyond_support(qx, qy, qz, qh, glo, ghi, hg)
+                far = _beyond_support(qx, qy, qz, qh, glo, ghi, hg, dt)
                 en = pbase + nn
                 ek = pend - 1 - nk
                 plist[0, en] = qx
@@ -631,93 +696,97 @@ def _flush(mbase, pbase, nm, npr, lo, hi, xs: ti.template(), hs: ti.template(), 
             nsoft += nk * (g1 - g0)
             npair += npr * (g1 - g0)
             for i in range(g0, g1):
-                px = xs[i, 0]
-                py = xs[i, 1]
-                pz = xs[i, 2]
-                ax, ay, az, phi = _mult_sum(px, py, pz, mbase, nm, mlist, eps2, quad)
-                bx, by, bz, bphi = _newton_sum(px, py, pz, pbase, n0, slist)
-                cx, cy, cz, cphi = _newton_sum(px, py, pz, pbase, nn, plist)
+                px = _rel(xs[i, 0], cen[0], inv_l, dt)
+                py = _rel(xs[i, 1], cen[1], inv_l, dt)
+                pz = _rel(xs[i, 2], cen[2], inv_l, dt)
+                ax, ay, az, phi = _mult_sum(px, py, pz, mbase, nm, mlist, _scaled(eps2, inv_l * inv_l, dt), quad, dt)
+                bx, by, bz, bphi = _newton_sum(px, py, pz, pbase, n0, slist, dt)
+                cx, cy, cz, cphi = _newton_sum(px, py, pz, pbase, nn, plist, dt)
                 ax += bx + cx
                 ay += by + cy
                 az += bz + cz
                 phi += bphi + cphi
-                hi_i = hs[i]
+                hi_i = _scaled(hs[i], inv_l, dt)
                 for e in range(pend - nk, pend):
                     rx = px - plist[0, e]
                     ry = py - plist[1, e]
                     rz = pz - plist[2, e]
                     mj = plist[3, e]
-                    f, p = _pair_kernel_branchless(rx * rx + ry * ry + rz * rz, 0.5 * (hi_i + plist[4, e]))
+                    f, p = _pair_kernel_branchless(rx * rx + ry * ry + rz * rz, _k(0.5, dt) * (hi_i + plist[4, e]), dt)
                     own = pidx[e] == i
-                    f = ti.select(own, 0.0, f)
-                    p = ti.select(own, 0.0, p)
+                    f = ti.select(own, _k(0.0, dt), f)
+                    p = ti.select(own, _k(0.0, dt), p)
                     ax -= mj * f * rx
                     ay -= mj * f * ry
                     az -= mj * f * rz
                     phi += mj * p
-                asort[i, 0] = asort[i, 0] + ax
-                asort[i, 1] = asort[i, 1] + ay
-                asort[i, 2] = asort[i, 2] + az
-                asort[i, 3] = asort[i, 3] + phi
+                asort[i, 0] = asort[i, 0] + _unscaled(ax, a_fac, dt)
+                asort[i, 1] = asort[i, 1] + _unscaled(ay, a_fac, dt)
+                asort[i, 2] = asort[i, 2] + _unscaled(az, a_fac, dt)
+                asort[i, 3] = asort[i, 3] + _unscaled(phi, p_fac, dt)
     else:
         for i in range(lo, hi):
-            px = xs[i, 0]
-            py = xs[i, 1]
-            pz = xs[i, 2]
-            ax, ay, az, phi = _mult_sum(px, py, pz, mbase, nm, mlist, eps2, quad)
+            px = _rel(xs[i, 0], cen[0], inv_l, dt)
+            py = _rel(xs[i, 1], cen[1], inv_l, dt)
+            pz = _rel(xs[i, 2], cen[2], inv_l, dt)
+            e2 = _scaled(eps2, inv_l * inv_l, dt)
+            ax, ay, az, phi = _mult_sum(px, py, pz, mbase, nm, mlist, e2, quad, dt)
             for e in range(pbase, pbase + npr):
                 rx = px - plist[0, e]
                 ry = py - plist[1, e]
                 rz = pz - plist[2, e]
                 mj = plist[3, e]
-                s2 = rx * rx + ry * ry + rz * rz + eps2
-                inv = 1.0 / ti.sqrt(ti.select(s2 > 0.0, s2, 1.0))
-                f = ti.select(s2 > 0.0, inv * inv * inv, 0.0)
-                p = ti.select(s2 > 0.0, -inv, 0.0)
+                s2 = rx * rx + ry * ry + rz * rz + e2
+                pos = s2 > _k(0.0, dt)
+                inv = _k(1.0, dt) / ti.sqrt(ti.select(pos, s2, _k(1.0, dt)))
+                f = ti.select(pos, inv * inv * inv, _k(0.0, dt))
+                p = ti.select(pos, -inv, _k(0.0, dt))
                 own = pidx[e] == i
-                f = ti.select(own, 0.0, f)
-                p = ti.select(own, 0.0, p)
+                f = ti.select(own, _k(0.0, dt), f)
+                p = ti.select(own, _k(0.0, dt), p)
                 ax -= mj * f * rx
                 ay -= mj * f * ry
                 az -= mj * f * rz
                 phi += mj * p
-            asort[i, 0] = asort[i, 0] + ax
-            asort[i, 1] = asort[i, 1] + ay
-            asort[i, 2] = asort[i, 2] + az
-            asort[i, 3] = asort[i, 3] + phi
+            asort[i, 0] = asort[i, 0] + _unscaled(ax, a_fac, dt)
+            asort[i, 1] = asort[i, 1] + _unscaled(ay, a_fac, dt)
+            asort[i, 2] = asort[i, 2] + _unscaled(az, a_fac, dt)
+            asort[i, 3] = asort[i, 3] + _unscaled(phi, p_fac, dt)
         nsoft = npr * (hi - lo)
         npair = nsoft
     return nsoft, npair
 
 
 @ti.func
-def _pair_kernel_branchless(r2, h):
+def _pair_kernel_branchless(r2, h, dt: ti.template()):
     """:func:`taisph.gravity.softening.cubic_spline_softening` written with selects instead of branches
     (the same pieces; every piece is evaluated, safe arguments where it is not the one selected), so that a
     loop over pairs vectorises; 1/q is h/r, and 1/r and 1/h come from one division, 1/(r h) (one square
     root and one division per pair).  Returns (phi'(r)/r, phi(r)); (0, 0) for r = 0 outside the support
-    (h = 0).
+    (h = 0).  In the lists' precision dt (every constant cast to it, see :func:`_k`).
     """
-    far = r2 >= 4.0 * h * h
-    pos = r2 > 0.0
-    hs = ti.select(h > 0.0, h, 1.0)
-    r = ti.sqrt(ti.select(pos, r2, 1.0))
-    inv_rh = 1.0 / (r * hs)                      # one division for both 1/r and 1/h
+    far = r2 >= _k(4.0, dt) * h * h
+    pos = r2 > _k(0.0, dt)
+    hs = ti.select(h > _k(0.0, dt), h, _k(1.0, dt))
+    r = ti.sqrt(ti.select(pos, r2, _k(1.0, dt)))
+    inv_rh = _k(1.0, dt) / (r * hs)              # one division for both 1/r and 1/h
     inv_r = hs * inv_rh
     inv_h = r * inv_rh
     q = r2 * inv_r * inv_h                       # 0 for r = 0 (r, inv_r are those of r^2 := 1 there)
     q2 = q * q
     q3 = q2 * q
     inv_h3 = inv_h * inv_h * inv_h
-    inv_q = ti.min(hs * inv_r, 2.0)              # 1/q = h/r, used by the outer piece only (q >= 1)
-    f_in = (4.0 / 3.0 - 1.2 * q2 + 0.5 * q3) * inv_h3
-    p_in = (2.0 / 3.0 * q2 - 0.3 * q2 * q2 + 0.1 * q2 * q3 - 1.4) * inv_h
-    f_out = (8.0 / 3.0 - 3.0 * q + 1.2 * q2 - q3 / 6.0 - inv_q * inv_q * inv_q / 15.0) * inv_h3
-    p_out = (4.0 / 3.0 * q2 - q3 + 0.3 * q2 * q2 - q2 * q3 / 30.0 - 1.6 + inv_q / 15.0) * inv_h
-    f_k = ti.select(q < 1.0, f_in, f_out)
-    p_k = ti.select(q < 1.0, p_in, p_out)
-    f_n = ti.select(pos, inv_r * inv_r * inv_r, 0.0)
-    p_n = ti.select(pos, -inv_r, 0.0)
+    inv_q = ti.min(hs * inv_r, _k(2.0, dt))      # 1/q = h/r, used by the outer piece only (q >= 1)
+    f_in = (_k(4.0 / 3.0, dt) - _k(1.2, dt) * q2 + _k(0.5, dt) * q3) * inv_h3
+    p_in = (_k(2.0 / 3.0, dt) * q2 - _k(0.3, dt) * q2 * q2 + _k(0.1, dt) * q2 * q3 - _k(1.4, dt)) * inv_h
+    f_out = (_k(8.0 / 3.0, dt) - _k(3.0, dt) * q + _k(1.2, dt) * q2 - q3 / _k(6.0, dt)
+             - inv_q * inv_q * inv_q / _k(15.0, dt)) * inv_h3
+    p_out = (_k(4.0 / 3.0, dt) * q2 - q3 + _k(0.3, dt) * q2 * q2 - q2 * q3 / _k(30.0, dt) - _k(1.6, dt)
+             + inv_q / _k(15.0, dt)) * inv_h
+    f_k = ti.select(q < _k(1.0, dt), f_in, f_out)
+    p_k = ti.select(q < _k(1.0, dt), p_in, p_out)
+    f_n = ti.select(pos, inv_r * inv_r * inv_r, _k(0.0, dt))
+    p_n = ti.select(pos, -inv_r, _k(0.0, dt))
     return ti.select(far, f_n, f_k), ti.select(far, p_n, p_k)
 
 
@@ -1127,7 +1196,7 @@ def walk_kernel(n: ti.i32, nsb: ti.i32, nchunk: ti.i32, mcap: ti.i32, pcap: ti.i
                 sidx: ti.types.ndarray(), sub: ti.i32, lrow: ti.types.ndarray(), lnext: ti.types.ndarray(),
                 lpool: ti.types.ndarray(), lcount_s: ti.types.ndarray(), lcount_b: ti.types.ndarray(),
                 theta_l: float, leaf_size: ti.i32, eps2: float, mode: ti.template(), quad: ti.template(),
-                asort: ti.types.ndarray(), stats: ti.types.ndarray(), grain: ti.template()):
+                asort: ti.types.ndarray(), stats: ti.types.ndarray(), grain: ti.template(), dt: ti.template()):
     """Two-level group walk with local expansions: per super-bucket S a walk that collects the far field of
     S into one local expansion and leaves the rest of the tree to its buckets as a list of DFS row ranges;
     per bucket B of S a walk of those ranges that lists the nodes of B's local expansion and builds an
@@ -1174,6 +1243,11 @@ def walk_kernel(n: ti.i32, nsb: ti.i32, nchunk: ti.i32, mcap: ti.i32, pcap: ti.i
     local list, written only while the pool lasts: the caller checks that they fit).
     ``sbb[s] .. sbb[s+1]-1`` are the buckets of super-bucket s.
 
+    ``dt``: the lists' precision (TreeGravity's list_precision).  With f32 every list entry is written as
+    an offset from its bucket's box centre in the walk's units, lengths in l (the root box's largest side)
+    and masses in M (the root's mass), see :func:`_rel`; the sums are made in f32 and added to ``asort``
+    times M/l^2 and M/l.  The decisions of the walk, the local lists and everything else stay f64.
+
     ``grain``: the outer loop runs over nchunk x grain iterations of which every grain-th walks chunk
     t / grain.  Taichi's CPU backend gives each thread-pool task at least 512 consecutive iterations of a
     parallel loop (measured on Taichi 1.7.4: a loop of <= 512 iterations runs on one thread, whatever
@@ -1182,6 +1256,16 @@ def walk_kernel(n: ti.i32, nsb: ti.i32, nchunk: ti.i32, mcap: ti.i32, pcap: ti.i
     """
     end = 2 * n - 1
     tl2 = theta_l * theta_l
+    # the f32 lists' units (see _rel): l the root box's largest side, M the root's mass
+    l_unit = 0.0
+    for d in ti.static(range(3)):
+        l_unit = ti.max(l_unit, wnode[0, W_BOX + 3 + d] - wnode[0, W_BOX + d])
+    l_unit = ti.select(l_unit > 0.0, l_unit, 1.0)
+    m_unit = ti.select(wnode[0, W_MASS] > 0.0, wnode[0, W_MASS], 1.0)
+    inv_l = 1.0 / l_unit
+    inv_m = 1.0 / m_unit
+    a_fac = m_unit * inv_l * inv_l
+    p_fac = m_unit * inv_l
     lpool[0] = nchunk                      # blocks 0 .. nchunk-1 are the chunks' first local-list blocks
     for t in range(nchunk * grain):
         if t % grain != 0:
@@ -1289,16 +1373,16 @@ def walk_kernel(n: ti.i32, nsb: ti.i32, nchunk: ti.i32, mcap: ti.i32, pcap: ti.i
                         elif accept:
                             if nm == mcap:
                                 _flush(mbase, pbase, nm, 0, lo, hi, xs, hs, mlist, plist, pidx, slist, sidx, sub, eps2,
-                                       mode, quad, asort)
+                                       mode, quad, asort, cen, inv_l, a_fac, p_fac, dt)
                                 n_mult += nm * (hi - lo)
                                 nm = 0
-                            _put_node(mlist, mbase + nm, cur, com, wnode, wmom, quad)
+                            _put_node(mlist, mbase + nm, cur, com, wnode, wmom, quad, cen, inv_l, inv_m, dt)
                             nm += 1
                             cur = nxt
                         elif cnt <= leaf_size:
                             if npr + cnt > pcap:
                                 r1, r2 = _flush(mbase, pbase, 0, npr, lo, hi, xs, hs, mlist, plist, pidx, slist, sidx,
-                                                sub, eps2, mode, quad, asort)
+                                                sub, eps2, mode, quad, asort, cen, inv_l, a_fac, p_fac, dt)
                                 n_soft += r1
                                 n_pair += r2
                                 npr = 0
@@ -1306,16 +1390,16 @@ def walk_kernel(n: ti.i32, nsb: ti.i32, nchunk: ti.i32, mcap: ti.i32, pcap: ti.i
                             for j in range(jlo, jlo + cnt):
                                 e = pbase + npr
                                 for d in ti.static(range(3)):
-                                    plist[d, e] = xs[j, d]
-                                plist[3, e] = ms[j]
-                                plist[4, e] = hs[j]
+                                    plist[d, e] = _rel(xs[j, d], cen[d], inv_l, dt)
+                                plist[3, e] = _scaled(ms[j], inv_m, dt)
+                                plist[4, e] = _scaled(hs[j], inv_l, dt)
                                 pidx[e] = j
                                 npr += 1
                             cur = nxt
                         else:
                             cur += 1
                 r1, r2 = _flush(mbase, pbase, nm, npr, lo, hi, xs, hs, mlist, plist, pidx, slist, sidx, sub, eps2,
-                                mode, quad, asort)
+                                mode, quad, asort, cen, inv_l, a_fac, p_fac, dt)
                 n_mult += nm * (hi - lo)
                 n_soft += r1
                 n_pair += r2
