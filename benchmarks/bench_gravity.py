@@ -43,7 +43,7 @@ with contextlib.redirect_stdout(sys.stderr):      # Taichi prints its banner on 
 
     import taisph.runtime as runtime
     from taisph.gravity import DirectGravity, TreeGravity
-    from taisph.gravity.barnes_hut import GROUP_SIZE, LEAF_SIZE, LIST_PRECISION, LOCAL_RATIO, THETA
+    from taisph.gravity.barnes_hut import GROUP_SIZE, INTERACTION_PRECISION, LEAF_SIZE, LOCAL_RATIO, THETA
     from taisph.gravity.softening import KERNEL, pair
 
 NS = (1_000, 3_000, 10_000, 30_000, 100_000, 300_000, 1_000_000)
@@ -127,7 +127,7 @@ def _measure(n: int, args, rt, rng: np.random.Generator, direct_fit, notes: list
     """One row of the table: tree build/walk times and errors, direct time (measured or extrapolated)."""
     x, m, h, acc, pot = _arrays(n, rng, rt.real)
     tg = TreeGravity(n, theta=args.theta, G=1.0, leaf_size=args.leaf_size, group_size=args.group_size,
-                     local_ratio=args.local_ratio, list_precision=args.list_precision)
+                     local_ratio=args.local_ratio, interaction_precision=args.interaction_precision)
     rep = args.repeat if n <= 100_000 else 1
     if rep > 1:
         tg.compute(x, m, h, acc, pot)             # warm-up: compiles what this size needs
@@ -168,8 +168,8 @@ def main() -> None:
     ap.add_argument("--local-ratio", type=float, default=LOCAL_RATIO,
                     help="local-expansion opening angle over theta (0: no local expansions)")
     ap.add_argument("--monopole", action="store_true", help="taisph without quadrupoles")
-    ap.add_argument("--list-precision", default=LIST_PRECISION, choices=["f64", "f32"],
-                    help="TreeGravity's list_precision (the interaction lists' arithmetic)")
+    ap.add_argument("--interaction-precision", default=INTERACTION_PRECISION, choices=["f64", "f32"],
+                    help="TreeGravity's interaction_precision (the interaction lists' arithmetic)")
     ap.add_argument("--peer", action="store_true", help="compare with pytreegrav (see the module docstring)")
     ap.add_argument("--out", default=None, help="also write the JSON to this file")
     ap.add_argument("--direct-max-n", type=float, default=3e4)
@@ -311,7 +311,8 @@ def _peer_row(n: int, ics: str, args, rt) -> dict:
     xt, mt, ht = xn.astype(real), m.astype(real), h.astype(real)
     acc, pot = np.zeros((n, 3), real), np.zeros(n, real)
     tg = TreeGravity(n, theta=args.theta, G=1.0, leaf_size=args.leaf_size, group_size=args.group_size,
-                     quadrupole=not args.monopole, local_ratio=args.local_ratio, list_precision=args.list_precision)
+                     quadrupole=not args.monopole, local_ratio=args.local_ratio,
+                     interaction_precision=args.interaction_precision)
     tg.build(xt, mt, ht)
     tg.walk(acc, pot)                                               # warm-up (compilation)
     load0 = os.getloadavg()[0]
@@ -359,7 +360,7 @@ def peer(args, rt) -> dict:
             rows.append(_peer_row(n, ics, args, rt))
             print(json.dumps(rows[-1]), file=sys.stderr, flush=True)
     return {
-        "device": rt.describe(), "precision": args.precision, "list_precision": args.list_precision,
+        "device": rt.describe(), "precision": args.precision, "interaction_precision": args.interaction_precision,
         "peer": f"pytreegrav {version('pytreegrav')}, theta 0.5, method tree, monopole, parallel (Numba threads)",
         "taisph": {"theta": args.theta, "group_size": args.group_size, "leaf_size": args.leaf_size,
                    "quadrupole": not args.monopole, "local_ratio": args.local_ratio},

@@ -2,12 +2,14 @@
 
     PYTHONPATH=. python benchmarks/gravity_ab.py N ICS CFG [CFG ...]
 
-CFG = theta,local_ratio,super_size,pend_radius[,group,leaf[,sub]] (super_size and pend_radius set
-barnes_hut.SUPER_SIZE and PEND_RADIUS for that solver).  ICS plummer or uniform; particles, softening and
-error targets as in gravity_tune.py (the exact sums cached in /tmp).  Environment: REP (walks per config,
-3; the first is dropped as a warm-up when REP > 1), THREADS (1).  One JSON line per config: minimum and
-median process CPU time of a walk, RMS relative force error, interactions per particle, local terms per
-bucket, number of super-buckets.  Alternating the configs makes their ratio robust on a loaded machine.
+CFG = theta,local_ratio,super_size,pend_radius[,group,leaf[,sub]][:f32|:f64] (super_size and pend_radius
+set barnes_hut.SUPER_SIZE and PEND_RADIUS for that solver; the suffix its interaction_precision, default f64).
+ICS plummer or uniform; particles, softening and error targets as in gravity_tune.py (the exact sums
+cached in /tmp).  Environment: REP (walks per config, 3; the first is dropped as a warm-up when REP > 1),
+THREADS (1).  One JSON line per config: minimum and median process CPU time of a walk, RMS relative force
+error, interactions per particle, local terms per bucket, number of super-buckets, and the largest
+acceleration difference against the first config relative to the largest acceleration.  Alternating the
+configs makes their ratio robust on a loaded machine.
 """
 
 import contextlib
@@ -33,10 +35,12 @@ def main() -> None:
     xn, m, h, idx, a_ref = bg.tuning_particles(n, ics)
     runs = []
     for c in cfgs:
-        v = [float(t) for t in c.split(",")]
+        nums, _, prec = c.partition(":")
+        v = [float(t) for t in nums.split(",")]
         gs, ls = (int(v[4]) if len(v) > 4 else 32), (int(v[5]) if len(v) > 5 else 4)
         barnes_hut.SUPER_SIZE = int(v[2])
-        tg = TreeGravity(n, theta=v[0], G=1.0, local_ratio=v[1], group_size=gs, leaf_size=ls)
+        tg = TreeGravity(n, theta=v[0], G=1.0, local_ratio=v[1], group_size=gs, leaf_size=ls,
+                         interaction_precision=prec or "f64")
         if len(v) > 6:
             tg.sub_size = int(v[6])
         tg.build(xn, m, h)
@@ -47,13 +51,15 @@ def main() -> None:
             c0 = time.process_time()
             tg.walk(acc, pot)
             times.append(time.process_time() - c0)
+    a0 = runs[0][4]
     for c, tg, _pend, times, acc, _pot in runs:
         cpu = sorted(times[1:] or times)
         print(json.dumps({"cfg": c, "N": n, "ics": ics, "cpu_min": round(cpu[0], 3),
                           "cpu_med": round(cpu[len(cpu) // 2], 3), "err": float(f"{bg._rms_rel(acc[idx], a_ref):.3g}"),
                           "int_per_p": [round(k / n) for k in tg.interactions()],
                           "soft_per_p": round(tg.softened_pairs() / n),
-                          "local_per_bucket": round(tg.local_interactions() / max(tg._nb, 1)), "nsb": tg._nsb}),
+                          "local_per_bucket": round(tg.local_interactions() / max(tg._nb, 1)), "nsb": tg._nsb,
+                          "maxdiff_a": float(f"{np.abs(acc - a0).max() / np.abs(a0).max():.3g}")}),
               flush=True)
 
 

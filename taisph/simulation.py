@@ -145,7 +145,7 @@ class Simulation:
         kw = dict(G=g.G, softening=g.softening, eps=g.eps)
         if g.method == "tree":
             kw.update(theta=g.theta, quadrupole=g.quadrupole, rebuild_interval=g.rebuild_interval,
-                      list_precision=g.list_precision)
+                      interaction_precision=g.interaction_precision)
         return gravity_solver(g.method, self.n, **kw)
 
     def _make_point_masses(self):

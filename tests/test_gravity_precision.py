@@ -1,5 +1,6 @@
-"""TreeGravity's single-precision interaction lists (``list_precision="f32"``, tree._rel): the same forces as
-the double-precision lists to f32 round-off, in any units, with the kernel-softening guarantee kept.
+"""TreeGravity's single-precision interactions (``interaction_precision="f32"``: the walk's lists and local
+expansions in f32, tree._units): the same forces as in double precision to f32 round-off, in any units,
+with the kernel-softening guarantee kept.
 
 Tolerances: an f32 list entry carries a relative rounding of 2^-24 = 6e-8 in each offset and mass; a sum
 of K terms in a fixed order (the walk's, vectorised) accumulates at most ~sqrt(K) of it relative to the
@@ -29,10 +30,10 @@ def _close(a, b, tol=TOL) -> bool:
 
 @pytest.mark.parametrize("softening", ["kernel", "plummer"])
 @pytest.mark.parametrize("ics", ["plummer", "clumped"])
-def test_f32_lists_equal_f64_lists_and_keep_the_error(rng, ics, softening):
-    """The default walk (theta 0.6, local expansions) with f32 and f64 lists on a Plummer sphere and on a
+def test_f32_equals_f64_and_keeps_the_error(rng, ics, softening):
+    """The default walk (theta 0.6, local expansions) in f32 and in f64 on a Plummer sphere and on a
     clumped set (coincident particles, a clump of 51 identical positions, mixed h): the same forces and
-    potentials to the lists' round-off, and the same RMS force error against the direct sum to 1 %."""
+    potentials to the f32 round-off, and the same RMS force error against the direct sum to 1 %."""
     if ics == "plummer":
         x = plummer_sphere(4000, rng)
         m = np.full(4000, 1.0 / 4000)
@@ -42,14 +43,14 @@ def test_f32_lists_equal_f64_lists_and_keep_the_error(rng, ics, softening):
     eps = 0.05 if softening == "plummer" else 0.0
     out = {}
     for prec in ("f64", "f32"):
-        tg = TreeGravity(len(x), G=1.0, softening=softening, eps=eps, list_precision=prec)
-        assert tg.list_precision == prec
+        tg = TreeGravity(len(x), G=1.0, softening=softening, eps=eps, interaction_precision=prec)
+        assert tg.interaction_precision == prec
         out[prec] = _solve(tg, x, m, h if softening == "kernel" else None)
     a64, p64 = out["f64"]
     a32, p32 = out["f32"]
     assert np.isfinite(a32).all() and np.isfinite(p32).all()
     assert _close(a32, a64) and _close(p32, p64)
-    assert not np.array_equal(a32, a64)                 # the f32 lists were used
+    assert not np.array_equal(a32, a64)                 # the f32 interactions were used
     d = DirectGravity(len(x), G=1.0, softening=softening, eps=eps)
     a_ref, p_ref = _solve(d, x, m, h if softening == "kernel" else None)
     e64 = _rel_errors(a64, a_ref, p64, p_ref)[0]
@@ -60,17 +61,17 @@ def test_f32_lists_equal_f64_lists_and_keep_the_error(rng, ics, softening):
 
 @settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(length=st.floats(-3.0, 9.0), mass=st.floats(-36.0, 36.0), shift=st.floats(-2.0, 2.0))
-def test_f32_lists_in_any_units(length, mass, shift):
+def test_f32_in_any_units(length, mass, shift):
     """The same bodies in units from mm to 1e9 m and from 1e-36 to 1e36 kg (an SI planet's second moment,
-    ~1e38 kg m^2, would overflow f32 if stored as it is; without the lists' length or mass unit this test
-    fails), displaced by up to ~100 times their size from the origin: the f32 lists give the f64 lists'
-    forces and potentials to f32 round-off."""
+    ~1e38 kg m^2, would overflow f32 if stored as it is; without the walk's length or mass unit, in the
+    lists or in the local expansions, this test fails), displaced by up to ~100 times their size from the
+    origin: the f32 interactions give the f64 forces and potentials to f32 round-off."""
     rng = np.random.default_rng(3)
     x, m, h = _random_set(rng, 600)
     L, M = 10.0 ** length, 10.0 ** mass
     x = (x + 10.0 ** shift * 5.0) * L
-    a64, p64 = _solve(TreeGravity(600, G=1.0, list_precision="f64"), x, m * M, h * L)
-    a32, p32 = _solve(TreeGravity(600, G=1.0, list_precision="f32"), x, m * M, h * L)
+    a64, p64 = _solve(TreeGravity(600, G=1.0, interaction_precision="f64"), x, m * M, h * L)
+    a32, p32 = _solve(TreeGravity(600, G=1.0, interaction_precision="f32"), x, m * M, h * L)
     assert np.isfinite(a32).all() and np.isfinite(p32).all()
     assert _close(a32, a64) and _close(p32, p64)
 
@@ -83,19 +84,19 @@ def test_f32_softening_guarantee():
     x = rng.uniform(0.0, 1.0, (400, 3))
     m = rng.uniform(1.0, 2.0, 400)
     h = np.full(400, 1.0)
-    a, p = _solve(TreeGravity(400, theta=1.5, G=1.0, list_precision="f32"), x, m, h)
+    a, p = _solve(TreeGravity(400, theta=1.5, G=1.0, interaction_precision="f32"), x, m, h)
     a_ref, p_ref = _solve(DirectGravity(400, G=1.0), x, m, h)
     assert _close(a, a_ref) and _close(p, p_ref)
 
 
 @pytest.mark.parametrize("sub", [1, 8])
 def test_f32_kernel_pairs_cover_the_support(rng, sub):
-    """theta = 0 with f32 lists: the direct sum to f32 round-off, and every pair inside the support summed
+    """theta = 0 in f32: the direct sum to f32 round-off, and every pair inside the support summed
     with the kernel (the split's support is widened by SUPPORT_MARGIN, so rounding adds at most pairs that
     lie just outside it)."""
     x, m, h = _random_set(rng, 1500)
     a_ref, p_ref = _solve(DirectGravity(len(x), G=1.0), x, m, h)
-    tg = TreeGravity(len(x), theta=0.0, G=1.0, list_precision="f32")
+    tg = TreeGravity(len(x), theta=0.0, G=1.0, interaction_precision="f32")
     tg.sub_size = sub
     a, p = _solve(tg, x, m, h)
     assert _close(a, a_ref) and _close(p, p_ref)
@@ -108,17 +109,17 @@ def test_f32_kernel_pairs_cover_the_support(rng, sub):
 def test_f32_walk_reproducible(rng):
     """Two f32 walks of the same particles, and a walk after a rebuild, give the same bits."""
     x, m, h = _random_set(rng, 3000)
-    tg = TreeGravity(len(x), G=1.0, list_precision="f32")
+    tg = TreeGravity(len(x), G=1.0, interaction_precision="f32")
     a1, p1 = _solve(tg, x, m, h)
     a2, p2 = _solve(tg, x, m, h)
-    a3, p3 = _solve(TreeGravity(len(x), G=1.0, list_precision="f32"), x, m, h)
+    a3, p3 = _solve(TreeGravity(len(x), G=1.0, interaction_precision="f32"), x, m, h)
     assert np.array_equal(a1, a2) and np.array_equal(p1, p2)
     assert np.array_equal(a1, a3) and np.array_equal(p1, p3)
 
 
-def test_list_precision_is_checked_and_passed_through():
-    with pytest.raises(ConfigError, match="gravity.list_precision"):
-        TreeGravity(10, list_precision="f16")
-    assert gravity_solver("tree", 10, list_precision="f32").list_precision == "f32"
-    assert isinstance(gravity_solver("direct", 10, list_precision="f32"), DirectGravity)
-    assert TreeGravity(10).list_precision == "f64"
+def test_interaction_precision_is_checked_and_passed_through():
+    with pytest.raises(ConfigError, match="gravity.interaction_precision"):
+        TreeGravity(10, interaction_precision="f16")
+    assert gravity_solver("tree", 10, interaction_precision="f32").interaction_precision == "f32"
+    assert isinstance(gravity_solver("direct", 10, interaction_precision="f32"), DirectGravity)
+    assert TreeGravity(10).interaction_precision == "f64"

@@ -142,9 +142,10 @@ class GravityConfig(_Strict):
     # but a run resumed from a checkpoint rebuilds at once and then differs from the straight run at
     # round-off level (README)
     rebuild_interval: PositiveInt = 1
-    # arithmetic of the tree's interaction lists: "f32" sums them in single precision (~20 % faster walks,
-    # round-off ~1e-7 of the largest force, far below the tree's 1e-4 ... 1e-3 error; see README)
-    list_precision: Literal["f64", "f32"] = "f64"
+    # arithmetic of the tree walk's interactions (lists and local expansions): "f32" sums them in single
+    # precision (10-25 % faster walks, round-off ~1e-7 of the largest force, far below the tree's
+    # 1e-4 ... 1e-3 error; pair forces then opposite only to that round-off; see README)
+    interaction_precision: Literal["f64", "f32"] = "f64"
     G: PositiveFloat = 6.674e-11
     softening: Literal["kernel", "plummer"] = "kernel"
     eps: float = Field(0.0, ge=0.0)

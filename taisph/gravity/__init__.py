@@ -17,14 +17,14 @@ from taisph.gravity.direct import DirectGravity
 __all__ = ["TreeGravity", "DirectGravity", "gravity_solver"]
 
 _TREE_ONLY = ("theta", "quadrupole", "leaf_size", "group_size", "skin", "rebuild_interval",
-              "list_precision")
+              "interaction_precision")
 
 
 def gravity_solver(method: str, capacity: int, **kwargs) -> TreeGravity | DirectGravity:
     """A gravity solver by name: ``"tree"`` (TreeGravity) or ``"direct"`` (DirectGravity).
 
     Keyword arguments go to the constructor; the tree-only ones (theta, quadrupole, leaf_size, group_size,
-    skin, rebuild_interval, list_precision) are ignored for ``"direct"`` so that a scenario can switch
+    skin, rebuild_interval, interaction_precision) are ignored for ``"direct"`` so that a scenario can switch
     method without other edits.
     """
     if method == "tree":

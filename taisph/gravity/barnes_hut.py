@@ -16,7 +16,7 @@ THETA = 0.6          # default opening angle (group walk: error <= pytreegrav's 
 GROUP_SIZE = 48      # at most this many particles per walk group (bucket); 32 until 2026-12-23:
 #                      48 is 1-15 % faster at 6.6e3-1e6 particles at equal or lower error (benchmarks/README.md)
 LEAF_SIZE = 4        # an opened node with at most this many particles is summed pair by pair
-LIST_PRECISION = "f64"  # arithmetic of the interaction lists and their sums: "f64" or "f32" (see TreeGravity)
+INTERACTION_PRECISION = "f64"  # arithmetic of the walk's interactions: "f64" or "f32" (see TreeGravity)
 LOCAL_RATIO = 0.95   # local-expansion opening angle theta_L = LOCAL_RATIO x theta (0: no local expansions)
 THETA_L_MAX = 0.7    # ... at most this (the expansion converges for theta_L < 1)
 SKIN = 0.5
@@ -85,27 +85,29 @@ class TreeGravity:
     Defaults (theta, group_size, leaf_size, local_ratio) = (0.6, 48, 4, 0.95): RMS force error below
     pytreegrav's at theta = 0.5 on the same particles (benchmarks/README.md).
 
-    ``list_precision`` is the arithmetic of the interaction lists and their sums: "f64" (default; for
-    theta = 0 the direct sum to round-off, and a pair's two forces opposite to round-off) or "f32" (with an
-    f32 runtime always f32).  The tree, the walk's decisions, the local expansions and the accumulated
-    forces stay in the runtime's precision.  In f32 every list entry is an offset from its group's centre
-    in units of the root box's largest side, with masses in units of the root's mass (see
-    :func:`tree._rel`), so that f32 holds SI planets without overflow; the interactions are summed in single
-    precision as SWIFT and PKDGRAV3 sum theirs.  The lists' round-off (at most 3e-7 of the largest force at
-    1e5 and 1e6 particles, Plummer sphere and uniform ball; ~1e-6 on clumped sets) is far below the tree's
-    truncation error (RMS 3e-4 ... 1e-3 at the defaults, equal to its third digit), and the sums run on
-    twice the SIMD lanes: a 1e5-particle walk takes 18-25 % less CPU time (benchmarks/README.md, ninth
-    gravity round).  Momentum is then conserved only to that round-off (a two-body orbit's centre of mass
-    moves by ~5e-7 of the orbit, against 1e-12 in f64), which is why f64 stays the default.
+    ``interaction_precision`` is the arithmetic of the walk's interactions, its lists with their sums and
+    the local expansions: "f64" (default; for theta = 0 the direct sum to round-off, and a pair's two forces
+    opposite to round-off) or "f32" (with an f32 runtime always f32).  The tree, the walk's decisions and the
+    accumulated forces stay in the runtime's precision.  In f32 every list entry and every expansion offset
+    is relative to its group's centre, in units of the root box's largest side, with masses in units of the
+    root's mass (see :func:`tree._units`), so that f32 holds SI planets without overflow; the interactions
+    are then summed in single precision, as SWIFT and PKDGRAV3 sum theirs.  The round-off (at most 3e-7 of
+    the largest force at 1e5 and 1e6 particles, Plummer sphere and uniform ball; ~1e-6 on clumped sets) is
+    far below the tree's truncation error (RMS 3e-4 ... 1e-3 at the defaults, equal to its third digit), and
+    the list sums run on twice the SIMD lanes: a 1e5-particle walk takes 10-25 % less CPU time
+    (benchmarks/README.md, ninth gravity round).  Momentum is then conserved only to that round-off (a
+    two-body orbit's centre of mass moves by ~5e-7 of the orbit, against 1e-12 in f64), which is why f64
+    stays the default.
     """
 
     def __init__(self, capacity: int, theta: float = THETA, G: float = 6.674e-11, quadrupole: bool = True,
                  softening: str = "kernel", eps: float = 0.0, leaf_size: int = LEAF_SIZE,
                  group_size: int = GROUP_SIZE, skin: float = SKIN, rebuild_interval: int = REBUILD_INTERVAL,
-                 local_ratio: float = LOCAL_RATIO, list_precision: str = LIST_PRECISION) -> None:
+                 local_ratio: float = LOCAL_RATIO, interaction_precision: str = INTERACTION_PRECISION) -> None:
         self.mode = check_common(capacity, G, softening, eps)
-        if list_precision not in ("f32", "f64"):
-            raise ConfigError(None, "gravity.list_precision", list_precision, 'must be "f32" or "f64"')
+        if interaction_precision not in ("f32", "f64"):
+            raise ConfigError(None, "gravity.interaction_precision", interaction_precision,
+                              'must be "f32" or "f64"')
         if not (math.isfinite(theta) and theta >= 0.0):
             raise ConfigError(None, "gravity.theta", theta, "opening angle must be finite and >= 0")
         if not isinstance(leaf_size, (int, np.integer)) or leaf_size < 1:
@@ -131,8 +133,8 @@ class TreeGravity:
         self.leaf_size = int(leaf_size)
         self.sub_size = SUB_SIZE           # particles per sub-group of the pair-list split (tree._flush)
         real = runtime.current().real
-        self.list_precision = list_precision if real == ti.f64 else "f32"
-        self._list_dt = ti.f64 if self.list_precision == "f64" else ti.f32
+        self.interaction_precision = interaction_precision if real == ti.f64 else "f32"
+        self._sum_dt = ti.f64 if self.interaction_precision == "f64" else ti.f32
         cap = self.capacity
         ni = max(cap - 1, 1)
         self._bb = ti.ndarray(real, shape=(6,))
@@ -285,11 +287,11 @@ class TreeGravity:
         self._nchunk = max(nchunk, 1)
         self._mcap, self._pcap = mcap, max(pcap, self.leaf_size)     # a whole leaf fits the particle list
         if self._mlist is None or self._mlist.shape[1] < self._nchunk * self._mcap:
-            self._mlist = ti.ndarray(self._list_dt, shape=(tree.M_COLS, self._nchunk * self._mcap))
+            self._mlist = ti.ndarray(self._sum_dt, shape=(tree.M_COLS, self._nchunk * self._mcap))
         if self._plist is None or self._plist.shape[1] < self._nchunk * self._pcap:
-            self._plist = ti.ndarray(self._list_dt, shape=(tree.P_COLS, self._nchunk * self._pcap))
+            self._plist = ti.ndarray(self._sum_dt, shape=(tree.P_COLS, self._nchunk * self._pcap))
             self._pidx = ti.ndarray(ti.i32, shape=(self._nchunk * self._pcap,))
-            self._slist = ti.ndarray(self._list_dt, shape=(tree.P_COLS, 2 * self._nchunk * self._pcap))
+            self._slist = ti.ndarray(self._sum_dt, shape=(tree.P_COLS, 2 * self._nchunk * self._pcap))
             self._sidx = ti.ndarray(ti.i32, shape=(self._nchunk * self._pcap,))
         if self._pend is None or self._pend.shape[0] < self._nchunk * self._qcap:
             self._pend = ti.ndarray(ti.i32, shape=(self._nchunk * self._qcap, 2))
@@ -326,7 +328,7 @@ class TreeGravity:
                              self._mlist, self._plist, self._pidx, self._slist, self._sidx,
                              max(int(self.sub_size), 1), self._lrow, self._lnext, self._lpool, self._lcount_s,
                              self._lcount_b, self.theta_local, self.leaf_size, self.eps ** 2, self.mode,
-                             self.quadrupole, self._asort, self._stats, grain, self._list_dt)
+                             self.quadrupole, self._asort, self._stats, grain, self._sum_dt)
             n_local = self._stats.to_numpy()[:self._nchunk, 2]
             blocks = int(np.maximum(-(-n_local // tree.LBLOCK), 1).sum())     # the walk's need
             if blocks <= self._lnext.shape[0]:
@@ -336,7 +338,7 @@ class TreeGravity:
             tree.local_kernel(self._nsb, self._nchunk, self._xs, self._brow, self._bfirst, self._sbrow, self._sbb,
                               self._skip, self._wnode, self._wmom, self._lrow, self._lnext, self._lcount_s,
                               self._lcount_b, self._lcap, self.eps ** 2, self.quadrupole, self._asort, grain,
-                              self.eps == 0.0)
+                              self.eps == 0.0, self._sum_dt)
         tree.scatter_kernel(n, self._ms, self._perm, self.G, self._asort, acc, pot, self._eblock, self._energy)
 
     def interactions(self) -> tuple[int, int]:

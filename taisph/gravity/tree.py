@@ -425,25 +425,28 @@ def copy_positions_kernel(n: ti.i32, xs: ti.types.ndarray(), xref: ti.types.ndar
         xref[k, d] = xs[k, d]
 
 
-SUPPORT_MARGIN = 1e-5   # relative widening of the kernel support in the f32 lists' split (see _beyond_support)
+SUPPORT_MARGIN = 1e-5   # relative widening of the kernel support in the f32 split (see _beyond_support)
 M_COLS = 10    # a multipole entry of the interaction list (a column of mlist): com (3) | mass | I (6)
 P_COLS = 5     # a particle entry (a column of plist): x (3) | m | h
 ENERGY_BLOCK = 256
 
 
-# -- the interaction lists' precision --------------------------------------------------------------------
+# -- the precision of the interactions --------------------------------------------------------------------
 #
-# The walk's lists (multipoles, particles) and their sums are f64, or f32 (TreeGravity's default,
-# ``list_precision``): then every list entry is stored relative to the group's centre c and in the walk's
-# units (lengths in l, the root box's largest side; masses in M, the root's mass), so that f32 holds it
-# without overflow for any SI bodies (I ~ M R^2 ~ 1e38 kg m^2 for a planet would not fit) and with the
-# resolution of the separations; the sums are made in f32 and added to the f64 accelerations, times G-free
-# units M/l^2 (acceleration) and M/l (potential).  The tree, the walk's decisions and the local expansions
-# stay f64.
+# The walk's interactions -- its lists (multipoles, particles) with their sums, and the local expansions
+# (M2L, L2P) -- are f64, or f32 (TreeGravity's ``interaction_precision``): then every list entry, every
+# M2L offset and every L2P offset is taken relative to its group's centre c and in the walk's units
+# (lengths in l, the root box's largest side; masses in M, the root's mass: :func:`_units`), so that f32
+# holds it without overflow for any SI bodies (I ~ M R^2 ~ 1e38 kg m^2 for a planet would not fit) and
+# with the resolution of the separations; the sums are made in f32 and added to the accumulated
+# accelerations in the runtime's precision times M/l^2 (acceleration) and M/l (potential).  The tree and
+# the walk's decisions stay in the runtime's precision.  With dt = f64 every helper below is the identity
+# and the code is the former f64 code, bit for bit.
 
 @ti.func
 def _k(v, dt: ti.template()):
-    """The constant v in the lists' precision dt (a Python float is f64 in a kernel, and would promote)."""
+    """The constant v in the interactions' precision dt (a Python float is f64 in a kernel and would
+    promote an f32 expression)."""
     return ti.cast(v, dt)
 
 
@@ -469,9 +472,22 @@ def _scaled(v, inv_unit, dt: ti.template()):
 def _unscaled(v, fac, dt: ti.template()):
     """A list sum back in the units of the state (f64): v (f64), or fac v for f32 sums."""
     if ti.static(dt == ti.f32):
-        return fac * ti.cast(v, ti.f64)
+        return fac * v            # fac is the runtime's float: f64 promotes the f32 sum
     else:
         return v
+
+
+@ti.func
+def _units(wnode: ti.template()):
+    """The walk's units for f32 interactions (see :func:`_rel`): l the root box's largest side, M the root's
+    mass (row 0; 1 where zero); returns (1/l, 1/M, M/l^2, M/l)."""
+    l_unit = 0.0
+    for d in ti.static(range(3)):
+        l_unit = ti.max(l_unit, wnode[0, W_BOX + 3 + d] - wnode[0, W_BOX + d])
+    l_unit = ti.select(l_unit > 0.0, l_unit, 1.0)
+    m_unit = ti.select(wnode[0, W_MASS] > 0.0, wnode[0, W_MASS], 1.0)
+    inv_l = 1.0 / l_unit
+    return inv_l, 1.0 / m_unit, m_unit * inv_l * inv_l, m_unit * inv_l
 
 
 @ti.func
@@ -492,7 +508,7 @@ def _clear_of(lo, hi, sup, cur, wnode: ti.template(), mode: ti.template()):
 def _put_node(lst: ti.template(), e, cur, com, wnode: ti.template(), wmom: ti.template(), quad: ti.template(),
               cen, inv_l, inv_m, dt: ti.template()):
     """Write node ``cur`` (com, mass and, with ``quad``, its second moment) as column ``e`` of a multipole
-    list (layout M_COLS), in the lists' precision dt (f32: com relative to the group centre ``cen`` in
+    list (layout M_COLS), in the interactions' precision dt (f32: com relative to the group centre ``cen`` in
     units of l, mass in M, I in M l^2)."""
     for d in ti.static(range(3)):
         lst[d, e] = _rel(com[d], cen[d], inv_l, dt)
@@ -551,7 +567,7 @@ def _mult_sum(px, py, pz, mbase, nm, mlist: ti.template(), eps2, quad: ti.templa
 def _newton_sum(px, py, pz, base, cnt, lst: ti.template(), dt: ti.template()):
     """(a_x, a_y, a_z, phi) at (px, py, pz) of the cnt point masses lst[0:4, base:base+cnt] (x, y, z, m), all
     outside the kernel support: -m r/r^3, -m/r (the far branch of :func:`_pair_kernel_branchless`), in
-    the lists' precision dt."""
+    the interactions' precision dt."""
     ax = _k(0.0, dt)
     ay = _k(0.0, dt)
     az = _k(0.0, dt)
@@ -587,7 +603,7 @@ def _box_of(lo, hi, xs: ti.template(), hs: ti.template()):
 @ti.func
 def _beyond_support(qx, qy, qz, qh, blo, bhi, hb, dt: ti.template()):
     """dist(x_j, box)^2 > (h_b + h_j)^2: source j is outside the kernel support of every particle of the box
-    (in the lists' precision dt; with f32 the support is widened by SUPPORT_MARGIN, so that rounding can
+    (in the interactions' precision dt; with f32 the support is widened by SUPPORT_MARGIN, so that rounding can
     only send a pair that is just outside to the kernel list, never one inside to the Newtonian list)."""
     zero = _k(0.0, dt)
     dx = ti.max(blo[0] - qx, zero) + ti.max(qx - bhi[0], zero)
@@ -624,7 +640,7 @@ def _flush(mbase, pbase, nm, npr, lo, hi, xs: ti.template(), hs: ti.template(), 
     :func:`_pair_kernel_branchless`, so the same bits per pair) and only K1 with the kernel: every pair
     within the support is still summed with the kernel, and the order of every sum is fixed.
 
-    In the lists' precision ``dt``: with f32 the targets, the boxes and the smoothing lengths are taken
+    In the interactions' precision ``dt``: with f32 the targets, the boxes and the smoothing lengths are taken
     relative to the bucket centre ``cen`` in units of l (``inv_l`` = 1/l, as the walk wrote the lists) and
     each particle's sums, made in f32, are added to ``asort`` times ``a_fac`` = M/l^2 (acceleration) and
     ``p_fac`` = M/l (potential); with f64 all of these are the identity and the code is the former one.
@@ -763,7 +779,7 @@ def _pair_kernel_branchless(r2, h, dt: ti.template()):
     (the same pieces; every piece is evaluated, safe arguments where it is not the one selected), so that a
     loop over pairs vectorises; 1/q is h/r, and 1/r and 1/h come from one division, 1/(r h) (one square
     root and one division per pair).  Returns (phi'(r)/r, phi(r)); (0, 0) for r = 0 outside the support
-    (h = 0).  In the lists' precision dt (every constant cast to it, see :func:`_k`).
+    (h = 0).  In the interactions' precision dt (every constant cast to it, see :func:`_k`).
     """
     far = r2 >= _k(4.0, dt) * h * h
     pos = r2 > _k(0.0, dt)
@@ -898,10 +914,10 @@ L_COLS = 1 + 3 + 6 + 10 + 15 + 21     # a local expansion: P0 | A0 (3) | A1 (6) 
 
 
 @ti.func
-def _delta_sum(v, i: ti.template(), l: ti.template(), m: ti.template()):
+def _delta_sum(v, i: ti.template(), l: ti.template(), m: ti.template(), dt: ti.template()):
     """delta_il v_m + delta_im v_l + delta_lm v_i for the static indices (i, l, m): only the deltas that hold
     are written (the M2L's quadrupole terms, :func:`_m2l`)."""
-    s = 0.0
+    s = _k(0.0, dt)
     if ti.static(i == l):
         s += v[m]
     if ti.static(i == m):
@@ -912,8 +928,8 @@ def _delta_sum(v, i: ti.template(), l: ti.template(), m: ti.template()):
 
 
 @ti.func
-def _m2l(loc, lrow: ti.template(), start, cnt, cx, cy, cz, wnode: ti.template(), wmom: ti.template(), eps2,
-         quad: ti.template(), traceless: ti.template()):
+def _m2l_dt(loc, lrow: ti.template(), start, cnt, cx, cy, cz, wnode: ti.template(), wmom: ti.template(), eps2,
+            quad: ti.template(), traceless: ti.template(), inv_l, inv_m, dt: ti.template()):
     """Local expansion about the group centre c of the cnt nodes (com, mass, I) in the DFS rows
     lrow[start:start+cnt] of the node tables ``wnode``, ``wmom``, added to ``loc`` term by term.
 
@@ -958,25 +974,28 @@ def _m2l(loc, lrow: ti.template(), start, cnt, cx, cy, cz, wnode: ti.template(),
     accumulators and operations per term) and the others follow from the sums, T_..zz = -(T_..xx + T_..yy)
     (``_TL2`` ...): the same expansion to round-off.  With Plummer softening (s^2 = r^2 + eps^2) the D
     tensors are not traceless and all components are summed.
+
+    In the interactions' precision ``dt`` (see :func:`_rel`): with f32 the offset R, the masses and the
+    moments in the walk's units (lengths l, masses M), and the coefficients summed in f32.
     """
     for e in range(start, start + cnt):
         row = lrow[e]
-        rx = cx - wnode[row, W_COM]
-        ry = cy - wnode[row, W_COM + 1]
-        rz = cz - wnode[row, W_COM + 2]
+        rx = _scaled(cx - wnode[row, W_COM], inv_l, dt)
+        ry = _scaled(cy - wnode[row, W_COM + 1], inv_l, dt)
+        rz = _scaled(cz - wnode[row, W_COM + 2], inv_l, dt)
         r = ti.Vector([rx, ry, rz])
-        mass = wnode[row, W_MASS]
-        inv = 1.0 / ti.sqrt(rx * rx + ry * ry + rz * rz + eps2)
+        mass = _scaled(wnode[row, W_MASS], inv_m, dt)
+        inv = _k(1.0, dt) / ti.sqrt(rx * rx + ry * ry + rz * rz + _scaled(eps2, inv_l * inv_l, dt))
         inv2 = inv * inv
         j3 = inv * inv2                  # powers of 1/s
         j5 = j3 * inv2
         j7 = j5 * inv2
         j9 = j7 * inv2
         m3 = mass * j3
-        c5 = 3.0 * mass * j5             # the coefficients of D^(n) (times the mass), see the docstring
-        c7 = 15.0 * mass * j7
-        c9 = 105.0 * mass * j9
-        c11 = 945.0 * mass * j9 * inv2
+        c5 = _k(3.0, dt) * mass * j5             # the coefficients of D^(n) (times the mass), see the docstring
+        c7 = _k(15.0, dt) * mass * j7
+        c9 = _k(105.0, dt) * mass * j9
+        c11 = _k(945.0, dt) * mass * j9 * inv2
         # the monomials of R by sorted index tuples, each one product from the rank below
         y2 = ti.Vector([r[SYM2[k][0]] * r[SYM2[k][1]] for k in ti.static(range(6))])
         y3 = ti.Vector([y2[_S2[SYM3[k][:2]]] * r[SYM3[k][2]] for k in ti.static(range(10))])
@@ -985,72 +1004,72 @@ def _m2l(loc, lrow: ti.template(), start, cnt, cx, cy, cz, wnode: ti.template(),
         p0 = -mass * inv
         a0 = -m3 * r
         # Only the terms whose Kronecker deltas hold are written (ti.static): the compiler keeps x * 0.0.
-        a1 = ti.Vector([0.0 for _ in ti.static(range(6))])
+        a1 = ti.Vector([0.0 for _ in ti.static(range(6))], dt=dt)
         for k in ti.static(range(6)):
             if ti.static(not traceless or _FREE2[k]):
                 v = c5 * y2[k]
                 if ti.static(_E2[k] != 0.0):
                     v -= m3
                 a1[k] = v
-        a2 = ti.Vector([0.0 for _ in ti.static(range(10))])
+        a2 = ti.Vector([0.0 for _ in ti.static(range(10))], dt=dt)
         for k in ti.static(range(10)):
             if ti.static(not traceless or _FREE3[k]):
                 v = -c7 * y3[k]
                 if ti.static(_D3_ANY[k]):
-                    s = 0.0
+                    s = _k(0.0, dt)
                     for j in ti.static(range(3)):
                         if ti.static(_D3[k][j] != 0.0):
                             s += r[SYM3[k][j]]
                     v += c5 * s
                 a2[k] = v
-        a3 = ti.Vector([0.0 for _ in ti.static(range(15))])
+        a3 = ti.Vector([0.0 for _ in ti.static(range(15))], dt=dt)
         for k in ti.static(range(15)):
             if ti.static(not traceless or _FREE4[k]):
                 v = c9 * y4[k]
                 if ti.static(_D4_ANY[k]):
-                    s = 0.0
+                    s = _k(0.0, dt)
                     for j in ti.static(range(6)):
                         if ti.static(_D4[k][j] != 0.0):
                             s += y2[_D4_Y2[k][j]]
                     v -= c7 * s
                 if ti.static(_DD4[k] != 0.0):
-                    v += c5 * _DD4[k]
+                    v += c5 * _k(_DD4[k], dt)
                 a3[k] = v
-        a4 = ti.Vector([0.0 for _ in ti.static(range(21))])
+        a4 = ti.Vector([0.0 for _ in ti.static(range(21))], dt=dt)
         for k in ti.static(range(21)):
             if ti.static(not traceless or _FREE5[k]):
                 v = -c11 * y5[k]
                 if ti.static(_D5_Y3[k] != ()):
-                    s = 0.0
+                    s = _k(0.0, dt)
                     for q in ti.static(_D5_Y3[k]):
                         s += y3[q]
                     v += c9 * s
                 if ti.static(_D5[k][1] != ()):
-                    s = 0.0
+                    s = _k(0.0, dt)
                     for z in ti.static(_D5[k][1]):
                         s += r[z]
                     v -= c7 * s
                 a4[k] = v
         if ti.static(quad):
-            mom = ti.Vector([wmom[row, q] for q in ti.static(range(6))])
+            mom = ti.Vector([_scaled(wmom[row, q], inv_m * inv_l * inv_l, dt) for q in ti.static(range(6))])
             ir = ti.Vector([mom[0] * rx + mom[3] * ry + mom[4] * rz, mom[3] * rx + mom[1] * ry + mom[5] * rz,
                             mom[4] * rx + mom[5] * ry + mom[2] * rz])
             rir = r.dot(ir)
             tr = mom[0] + mom[1] + mom[2]
-            p0 += 0.5 * (tr * j3 - 3.0 * rir * j5)
-            a0 += j5 * ((1.5 * tr - 7.5 * rir * inv2) * r + 3.0 * ir)
-            q5 = 1.5 * j5
-            q7 = -7.5 * j7
-            q9 = 52.5 * j9
+            p0 += _k(0.5, dt) * (tr * j3 - _k(3.0, dt) * rir * j5)
+            a0 += j5 * ((_k(1.5, dt) * tr - _k(7.5, dt) * rir * inv2) * r + _k(3.0, dt) * ir)
+            q5 = _k(1.5, dt) * j5
+            q7 = _k(-7.5, dt) * j7
+            q9 = _k(52.5, dt) * j9
             q9r = q9 * rir
-            q11r = -472.5 * j9 * inv2 * rir
+            q11r = _k(-472.5, dt) * j9 * inv2 * rir
             # tm[p] = tr delta_ab + 2 I_ab for the pair slot p = (a, b)
-            tm = ti.Vector([2.0 * mom[p] + tr if ti.static(_E2[p] != 0.0) else 2.0 * mom[p]
+            tm = ti.Vector([_k(2.0, dt) * mom[p] + tr if ti.static(_E2[p] != 0.0) else _k(2.0, dt) * mom[p]
                             for p in ti.static(range(6))])
             for k in ti.static(range(6)):
                 if ti.static(not traceless or _FREE2[k]):
                     a, b = ti.static(SYM2[k][0], SYM2[k][1])
-                    s7 = 2.0 * r[a] * ir[b] + 2.0 * r[b] * ir[a] + tr * y2[k]
+                    s7 = _k(2.0, dt) * r[a] * ir[b] + _k(2.0, dt) * r[b] * ir[a] + tr * y2[k]
                     if ti.static(_E2[k] != 0.0):
                         s7 += rir
                     a1[k] += q9r * y2[k] + q7 * s7 + q5 * tm[k]
@@ -1058,13 +1077,13 @@ def _m2l(loc, lrow: ti.template(), start, cnt, cx, cy, cz, wnode: ti.template(),
                 if ti.static(not traceless or _FREE3[k]):
                     # 1/2 I_jk D_jkilm for (i, l, m) = SYM3[k], per unit of the moments (see the docstring)
                     i, l, mm = ti.static(SYM3[k][0], SYM3[k][1], SYM3[k][2])
-                    s9 = tr * y3[k] + 2.0 * (ir[i] * y2[_PAIR[l][mm]] + ir[l] * y2[_PAIR[i][mm]]
+                    s9 = tr * y3[k] + _k(2.0, dt) * (ir[i] * y2[_PAIR[l][mm]] + ir[l] * y2[_PAIR[i][mm]]
                                              + ir[mm] * y2[_PAIR[i][l]])
                     if ti.static(i == l or i == mm or l == mm):
-                        s9 += rir * _delta_sum(r, i, l, mm)
+                        s9 += rir * _delta_sum(r, i, l, mm, dt)
                     s7 = tm[_PAIR[l][mm]] * r[i] + tm[_PAIR[i][mm]] * r[l] + tm[_PAIR[i][l]] * r[mm]
                     if ti.static(i == l or i == mm or l == mm):
-                        s7 += 2.0 * _delta_sum(ir, i, l, mm)
+                        s7 += _k(2.0, dt) * _delta_sum(ir, i, l, mm, dt)
                     a2[k] += q11r * y3[k] + q9 * s9 + q7 * s7
         loc += ti.Vector([p0] + [a0[d] for d in ti.static(range(3))] + [a1[q] for q in ti.static(range(6))]
                          + [a2[q] for q in ti.static(range(10))] + [a3[q] for q in ti.static(range(15))]
@@ -1085,24 +1104,39 @@ def _m2l(loc, lrow: ti.template(), start, cnt, cx, cy, cz, wnode: ti.template(),
 
 
 @ti.func
+def _m2l(loc, lrow: ti.template(), start, cnt, cx, cy, cz, wnode: ti.template(), wmom: ti.template(), eps2,
+         quad: ti.template(), traceless: ti.template()):
+    """:func:`_m2l_dt` in double precision, in the state's units."""
+    return _m2l_dt(loc, lrow, start, cnt, cx, cy, cz, wnode, wmom, eps2, quad, traceless, 1.0, 1.0, ti.f64)
+
+
+@ti.func
+def _l2p(loc, lo, hi, cx, cy, cz, xs: ti.template(), asort: ti.template()):
+    """:func:`_l2p_dt` in double precision, in the state's units."""
+    _l2p_dt(loc, lo, hi, cx, cy, cz, xs, asort, 1.0, 1.0, 1.0, ti.f64)
+
+
+@ti.func
 def _m2l_blocked(lrow: ti.template(), lnext: ti.template(), blk, pos, cnt, block, cx, cy, cz,
-                 wnode: ti.template(), wmom: ti.template(), eps2, quad: ti.template(), traceless: ti.template()):
+                 wnode: ti.template(), wmom: ti.template(), eps2, quad: ti.template(), traceless: ti.template(),
+                 inv_l, inv_m, dt: ti.template()):
     """:func:`_m2l` of the next cnt nodes of a local list, from position ``pos`` of its block ``blk`` on
     (lrow[blk LBLOCK + pos], ..., the blocks linked by lnext: see :func:`_push_row`), summed in consecutive
     runs of ``block`` nodes: each run from zero, the runs added in order (the summation order of the walk's
     former local list of ``block`` entries, summed into the expansion whenever full).  A run that crosses
     into the next block goes on there, its sum carried over.  Returns the coefficients and the list
     position after the nodes."""
-    loc = ti.Vector([0.0 for _ in ti.static(range(L_COLS))])
+    loc = ti.Vector([0.0 for _ in ti.static(range(L_COLS))], dt=dt)
     for k in range((cnt + block - 1) // block):
-        part = ti.Vector([0.0 for _ in ti.static(range(L_COLS))])
+        part = ti.Vector([0.0 for _ in ti.static(range(L_COLS))], dt=dt)
         rem = ti.min(block, cnt - k * block)
         while rem > 0:
             if pos == LBLOCK:
                 blk = lnext[blk]
                 pos = 0
             seg = ti.min(rem, LBLOCK - pos)
-            part = _m2l(part, lrow, blk * LBLOCK + pos, seg, cx, cy, cz, wnode, wmom, eps2, quad, traceless)
+            part = _m2l_dt(part, lrow, blk * LBLOCK + pos, seg, cx, cy, cz, wnode, wmom, eps2, quad, traceless,
+                           inv_l, inv_m, dt)
             pos += seg
             rem -= seg
         loc += part
@@ -1110,50 +1144,54 @@ def _m2l_blocked(lrow: ti.template(), lnext: ti.template(), blk, pos, cnt, block
 
 
 @ti.func
-def _l2p(loc, lo, hi, cx, cy, cz, xs: ti.template(), asort: ti.template()):
+def _l2p_dt(loc, lo, hi, cx, cy, cz, xs: ti.template(), asort: ti.template(), inv_l, a_fac, p_fac,
+            dt: ti.template()):
     """Add the local expansion ``loc`` (see :func:`_m2l`) about c, evaluated at each particle lo..hi-1, to its
     row of ``asort``: a_i = A0_i + A1_ij y_j + 1/2 A2_ijk y_j y_k + 1/6 A3_ijkl y_j y_k y_l
     + 1/24 A4_ijklm y_j y_k y_l y_m and phi = P0 - A0.y - 1/2 A1.yy - 1/6 A2.yyy - 1/24 A3.yyyy
-    - 1/120 A4.yyyyy, y = x - c (full symmetric sums as sums over sorted index tuples times multiplicity)."""
+    - 1/120 A4.yyyyy, y = x - c (full symmetric sums as sums over sorted index tuples times multiplicity).
+    In the interactions' precision dt: with f32, y in units of l and the result times M/l^2 and M/l."""
     for i in range(lo, hi):
-        y = ti.Vector([xs[i, 0] - cx, xs[i, 1] - cy, xs[i, 2] - cz])
+        y = ti.Vector([_scaled(xs[i, 0] - cx, inv_l, dt), _scaled(xs[i, 1] - cy, inv_l, dt),
+                       _scaled(xs[i, 2] - cz, inv_l, dt)])
         y2 = ti.Vector([y[SYM2[k][0]] * y[SYM2[k][1]] for k in ti.static(range(6))])
         y3 = ti.Vector([y[SYM3[k][0]] * y[SYM3[k][1]] * y[SYM3[k][2]] for k in ti.static(range(10))])
         y4 = ti.Vector([y3[_S3[SYM4[k][:3]]] * y[SYM4[k][3]] for k in ti.static(range(15))])
-        a = ti.Vector([0.0, 0.0, 0.0])
+        a = ti.Vector([0.0, 0.0, 0.0], dt=dt)
         for d in ti.static(range(3)):
-            s1 = 0.0
+            s1 = _k(0.0, dt)
             for u in ti.static(range(3)):
                 s1 += loc[4 + _C2[d][u][0]] * y[u]
-            s2 = 0.0
+            s2 = _k(0.0, dt)
             for u in ti.static(range(6)):
-                s2 += _C3[d][u][2] * loc[10 + _C3[d][u][0]] * y2[u]
-            s3 = 0.0
+                s2 += _k(_C3[d][u][2], dt) * loc[10 + _C3[d][u][0]] * y2[u]
+            s3 = _k(0.0, dt)
             for u in ti.static(range(10)):
-                s3 += _C4[d][u][2] * loc[20 + _C4[d][u][0]] * y3[u]
-            s4 = 0.0
+                s3 += _k(_C4[d][u][2], dt) * loc[20 + _C4[d][u][0]] * y3[u]
+            s4 = _k(0.0, dt)
             for u in ti.static(range(15)):
-                s4 += _C5[d][u][2] * loc[35 + _C5[d][u][0]] * y4[u]
-            a[d] = loc[1 + d] + s1 + 0.5 * s2 + s3 / 6.0 + s4 / 24.0
-        q1 = 0.0
+                s4 += _k(_C5[d][u][2], dt) * loc[35 + _C5[d][u][0]] * y4[u]
+            a[d] = loc[1 + d] + s1 + _k(0.5, dt) * s2 + s3 / _k(6.0, dt) + s4 / _k(24.0, dt)
+        q1 = _k(0.0, dt)
         for d in ti.static(range(3)):
             q1 += loc[1 + d] * y[d]
-        q2 = 0.0
+        q2 = _k(0.0, dt)
         for k in ti.static(range(6)):
-            q2 += _P2[k] * loc[4 + k] * y2[k]
-        q3 = 0.0
+            q2 += _k(_P2[k], dt) * loc[4 + k] * y2[k]
+        q3 = _k(0.0, dt)
         for k in ti.static(range(10)):
-            q3 += _P3[k] * loc[10 + k] * y3[k]
-        q4 = 0.0
+            q3 += _k(_P3[k], dt) * loc[10 + k] * y3[k]
+        q4 = _k(0.0, dt)
         for k in ti.static(range(15)):
-            q4 += _P4[k] * loc[20 + k] * y4[k]
-        q5 = 0.0
+            q4 += _k(_P4[k], dt) * loc[20 + k] * y4[k]
+        q5 = _k(0.0, dt)
         for k in ti.static(range(21)):
-            q5 += _P5[k] * loc[35 + k] * y4[_S4[SYM5[k][:4]]] * y[SYM5[k][4]]
-        asort[i, 0] = asort[i, 0] + a[0]
-        asort[i, 1] = asort[i, 1] + a[1]
-        asort[i, 2] = asort[i, 2] + a[2]
-        asort[i, 3] = asort[i, 3] + loc[0] - q1 - 0.5 * q2 - q3 / 6.0 - q4 / 24.0 - q5 / 120.0
+            q5 += _k(_P5[k], dt) * loc[35 + k] * y4[_S4[SYM5[k][:4]]] * y[SYM5[k][4]]
+        phi = loc[0] - q1 - _k(0.5, dt) * q2 - q3 / _k(6.0, dt) - q4 / _k(24.0, dt) - q5 / _k(120.0, dt)
+        asort[i, 0] = asort[i, 0] + _unscaled(a[0], a_fac, dt)
+        asort[i, 1] = asort[i, 1] + _unscaled(a[1], a_fac, dt)
+        asort[i, 2] = asort[i, 2] + _unscaled(a[2], a_fac, dt)
+        asort[i, 3] = asort[i, 3] + _unscaled(phi, p_fac, dt)
 
 
 # Iterations per chunk of the walk's outer loop on the CPU (see walk_kernel): Taichi's CPU range-for makes
@@ -1243,10 +1281,10 @@ def walk_kernel(n: ti.i32, nsb: ti.i32, nchunk: ti.i32, mcap: ti.i32, pcap: ti.i
     local list, written only while the pool lasts: the caller checks that they fit).
     ``sbb[s] .. sbb[s+1]-1`` are the buckets of super-bucket s.
 
-    ``dt``: the lists' precision (TreeGravity's list_precision).  With f32 every list entry is written as
-    an offset from its bucket's box centre in the walk's units, lengths in l (the root box's largest side)
-    and masses in M (the root's mass), see :func:`_rel`; the sums are made in f32 and added to ``asort``
-    times M/l^2 and M/l.  The decisions of the walk, the local lists and everything else stay f64.
+    ``dt``: the interactions' precision (TreeGravity's interaction_precision).  With f32 every list entry
+    is written as an offset from its bucket's box centre in the walk's units, lengths in l (the root box's
+    largest side) and masses in M (the root's mass), see :func:`_units`; the sums are made in f32 and added
+    to ``asort`` times M/l^2 and M/l.  The walk's decisions stay in the runtime's precision (f64).
 
     ``grain``: the outer loop runs over nchunk x grain iterations of which every grain-th walks chunk
     t / grain.  Taichi's CPU backend gives each thread-pool task at least 512 consecutive iterations of a
@@ -1256,16 +1294,7 @@ def walk_kernel(n: ti.i32, nsb: ti.i32, nchunk: ti.i32, mcap: ti.i32, pcap: ti.i
     """
     end = 2 * n - 1
     tl2 = theta_l * theta_l
-    # the f32 lists' units (see _rel): l the root box's largest side, M the root's mass
-    l_unit = 0.0
-    for d in ti.static(range(3)):
-        l_unit = ti.max(l_unit, wnode[0, W_BOX + 3 + d] - wnode[0, W_BOX + d])
-    l_unit = ti.select(l_unit > 0.0, l_unit, 1.0)
-    m_unit = ti.select(wnode[0, W_MASS] > 0.0, wnode[0, W_MASS], 1.0)
-    inv_l = 1.0 / l_unit
-    inv_m = 1.0 / m_unit
-    a_fac = m_unit * inv_l * inv_l
-    p_fac = m_unit * inv_l
+    inv_l, inv_m, a_fac, p_fac = _units(wnode)
     lpool[0] = nchunk                      # blocks 0 .. nchunk-1 are the chunks' first local-list blocks
     for t in range(nchunk * grain):
         if t % grain != 0:
@@ -1417,7 +1446,7 @@ def local_kernel(nsb: ti.i32, nchunk: ti.i32, xs: ti.types.ndarray(), brow: ti.t
                  skip: ti.types.ndarray(), wnode: ti.types.ndarray(), wmom: ti.types.ndarray(),
                  lrow: ti.types.ndarray(), lnext: ti.types.ndarray(), lcount_s: ti.types.ndarray(),
                  lcount_b: ti.types.ndarray(), block: ti.i32, eps2: float, quad: ti.template(),
-                 asort: ti.types.ndarray(), grain: ti.template(), traceless: ti.template()):
+                 asort: ti.types.ndarray(), grain: ti.template(), traceless: ti.template(), dt: ti.template()):
     """The local expansions of a walk (:func:`walk_kernel`): per super-bucket S and per bucket B of S, the
     multipole-to-local terms of the nodes the walk put into their lists (:func:`_m2l`, summed in blocks of
     ``block`` nodes: :func:`_m2l_blocked`), then each particle of B adds B's expansion and S's, in that
@@ -1434,7 +1463,10 @@ def local_kernel(nsb: ti.i32, nchunk: ti.i32, xs: ti.types.ndarray(), brow: ti.t
     no longer the former walk's bits without fast math).  A kernel of its own so that ``_m2l`` is compiled
     once: the walk compiled in 33 s with the M2L inlined, now in 6.4 s plus 3.7 s for this kernel (offline
     cache off; 2.1 s instead of 3.7 s at a process start with the cache; benchmarks/gravity_ab_split.py).
+    ``dt``: the interactions' precision, as in the walk (:func:`_m2l_dt`, :func:`_l2p_dt`; with f32 the
+    expansions are summed and evaluated in the walk's units, :func:`_units`).
     """
+    inv_l, inv_m, a_fac, p_fac = _units(wnode)
     for t in range(nchunk * grain):
         if t % grain != 0:
             continue
@@ -1447,7 +1479,7 @@ def local_kernel(nsb: ti.i32, nchunk: ti.i32, xs: ti.types.ndarray(), brow: ti.t
             shi = ti.Vector([wnode[sr, W_BOX + 3], wnode[sr, W_BOX + 4], wnode[sr, W_BOX + 5]])
             scen = 0.5 * (slo + shi)
             ns = lcount_s[sb]
-            sloc = ti.Vector([0.0 for _ in ti.static(range(L_COLS))])
+            sloc = ti.Vector([0.0 for _ in ti.static(range(L_COLS))], dt=dt)
             for g in range(sbb[sb] - 1, sbb[sb + 1]):
                 # g = sbb[sb] - 1: S itself, then its buckets; one inlined M2L for both
                 row = sr
@@ -1459,16 +1491,16 @@ def local_kernel(nsb: ti.i32, nchunk: ti.i32, xs: ti.types.ndarray(), brow: ti.t
                 bhi = ti.Vector([wnode[row, W_BOX + 3], wnode[row, W_BOX + 4], wnode[row, W_BOX + 5]])
                 cen = 0.5 * (blo + bhi)
                 loc, blk, pos = _m2l_blocked(lrow, lnext, blk, pos, cnt, block, cen[0], cen[1], cen[2], wnode, wmom,
-                                             eps2, quad, traceless)
+                                             eps2, quad, traceless, inv_l, inv_m, dt)
                 if g < sbb[sb]:
                     sloc = loc
                 else:
                     lo = bfirst[g]
                     hi = lo + (skip[row] - row + 1) // 2
                     if cnt > 0:
-                        _l2p(loc, lo, hi, cen[0], cen[1], cen[2], xs, asort)
+                        _l2p_dt(loc, lo, hi, cen[0], cen[1], cen[2], xs, asort, inv_l, a_fac, p_fac, dt)
                     if ns > 0:
-                        _l2p(sloc, lo, hi, scen[0], scen[1], scen[2], xs, asort)
+                        _l2p_dt(sloc, lo, hi, scen[0], scen[1], scen[2], xs, asort, inv_l, a_fac, p_fac, dt)
 
 
 @ti.kernel
