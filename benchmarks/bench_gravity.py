@@ -169,7 +169,7 @@ def main() -> None:
                     help="local-expansion opening angle over theta (0: no local expansions)")
     ap.add_argument("--monopole", action="store_true", help="taisph without quadrupoles")
     ap.add_argument("--interaction-precision", default=INTERACTION_PRECISION, choices=["f64", "f32"],
-                    help="TreeGravity's interaction_precision (the interaction lists' arithmetic)")
+                    help="TreeGravity's interaction_precision: the arithmetic of its walk's interactions")
     ap.add_argument("--peer", action="store_true", help="compare with pytreegrav (see the module docstring)")
     ap.add_argument("--out", default=None, help="also write the JSON to this file")
     ap.add_argument("--direct-max-n", type=float, default=3e4)

@@ -470,7 +470,7 @@ def _scaled(v, inv_unit, dt: ti.template()):
 
 @ti.func
 def _unscaled(v, fac, dt: ti.template()):
-    """A list sum back in the units of the state (f64): v (f64), or fac v for f32 sums."""
+    """A sum back in the units of the state: v itself (f64 sums), or fac v (f32 sums in the walk's units)."""
     if ti.static(dt == ti.f32):
         return fac * v            # fac is the runtime's float: f64 promotes the f32 sum
     else:
@@ -521,8 +521,8 @@ def _put_node(lst: ti.template(), e, cur, com, wnode: ti.template(), wmom: ti.te
 @ti.func
 def _mult_sum(px, py, pz, mbase, nm, mlist: ti.template(), eps2, quad: ti.template(), dt: ti.template()):
     """(a_x, a_y, a_z, phi) at (px, py, pz) of the nm multipoles mlist[:, mbase:mbase+nm] (monopole +
-    quadrupole, see :func:`_multipole`): a branch-free loop over contiguous columns (SIMD), in the lists'
-    precision dt."""
+    quadrupole, see :func:`_multipole`): a branch-free loop over contiguous columns (SIMD), in the
+    interactions' precision dt."""
     ax = _k(0.0, dt)
     ay = _k(0.0, dt)
     az = _k(0.0, dt)
@@ -975,7 +975,7 @@ def _m2l_dt(loc, lrow: ti.template(), start, cnt, cx, cy, cz, wnode: ti.template
     (``_TL2`` ...): the same expansion to round-off.  With Plummer softening (s^2 = r^2 + eps^2) the D
     tensors are not traceless and all components are summed.
 
-    In the interactions' precision ``dt`` (see :func:`_rel`): with f32 the offset R, the masses and the
+    In the interactions' precision ``dt`` (see :func:`_units`): with f32 the offset R, the masses and the
     moments in the walk's units (lengths l, masses M), and the coefficients summed in f32.
     """
     for e in range(start, start + cnt):
@@ -992,7 +992,7 @@ def _m2l_dt(loc, lrow: ti.template(), start, cnt, cx, cy, cz, wnode: ti.template
         j7 = j5 * inv2
         j9 = j7 * inv2
         m3 = mass * j3
-        c5 = _k(3.0, dt) * mass * j5             # the coefficients of D^(n) (times the mass), see the docstring
+        c5 = _k(3.0, dt) * mass * j5     # the coefficients of D^(n) (times the mass), see the docstring
         c7 = _k(15.0, dt) * mass * j7
         c9 = _k(105.0, dt) * mass * j9
         c11 = _k(945.0, dt) * mass * j9 * inv2
@@ -1078,7 +1078,7 @@ def _m2l_dt(loc, lrow: ti.template(), start, cnt, cx, cy, cz, wnode: ti.template
                     # 1/2 I_jk D_jkilm for (i, l, m) = SYM3[k], per unit of the moments (see the docstring)
                     i, l, mm = ti.static(SYM3[k][0], SYM3[k][1], SYM3[k][2])
                     s9 = tr * y3[k] + _k(2.0, dt) * (ir[i] * y2[_PAIR[l][mm]] + ir[l] * y2[_PAIR[i][mm]]
-                                             + ir[mm] * y2[_PAIR[i][l]])
+                                                     + ir[mm] * y2[_PAIR[i][l]])
                     if ti.static(i == l or i == mm or l == mm):
                         s9 += rir * _delta_sum(r, i, l, mm, dt)
                     s7 = tm[_PAIR[l][mm]] * r[i] + tm[_PAIR[i][mm]] * r[l] + tm[_PAIR[i][l]] * r[mm]
