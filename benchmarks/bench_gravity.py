@@ -307,7 +307,7 @@ def _peer_row(n: int, ics: str, args, rt) -> dict:
     xn = plummer_sphere(n, rng) if ics == "plummer" else uniform_sphere(n, rng)
     m = np.full(n, 1.0 / n)
     h = np.full(n, 1.2 * (4.0 * math.pi / 3.0 / n) ** (1.0 / 3.0))
-    real = np.float32 if rt.real == ti.f32 else np.float64
+    real = rt.np_real
     xt, mt, ht = xn.astype(real), m.astype(real), h.astype(real)
     acc, pot = np.zeros((n, 3), real), np.zeros(n, real)
     tg = TreeGravity(n, theta=args.theta, G=1.0, leaf_size=args.leaf_size, group_size=args.group_size,
