@@ -3,7 +3,8 @@
     PYTHONPATH=. python benchmarks/gravity_ab.py N ICS CFG [CFG ...]
 
 CFG = theta,local_ratio,super_size,pend_radius[,group,leaf[,sub]][:f32|:f64] (super_size and pend_radius
-set barnes_hut.SUPER_SIZE and PEND_RADIUS for that solver; the suffix its interaction_precision, default f64).
+set barnes_hut.SUPER_SIZE and PEND_RADIUS for that solver; group and leaf default to TreeGravity's; the
+suffix its interaction_precision, default f64).
 ICS plummer or uniform; particles, softening and error targets as in gravity_tune.py (the exact sums
 cached in /tmp).  Environment: REP (walks per config, 3; the first is dropped as a warm-up when REP > 1),
 THREADS (1).  One JSON line per config: minimum and median process CPU time of a walk, RMS relative force
@@ -37,7 +38,8 @@ def main() -> None:
     for c in cfgs:
         nums, _, prec = c.partition(":")
         v = [float(t) for t in nums.split(",")]
-        gs, ls = (int(v[4]) if len(v) > 4 else 32), (int(v[5]) if len(v) > 5 else 4)
+        gs = int(v[4]) if len(v) > 4 else barnes_hut.GROUP_SIZE
+        ls = int(v[5]) if len(v) > 5 else barnes_hut.LEAF_SIZE
         barnes_hut.SUPER_SIZE = int(v[2])
         tg = TreeGravity(n, theta=v[0], G=1.0, local_ratio=v[1], group_size=gs, leaf_size=ls,
                          interaction_precision=prec or "f64")
