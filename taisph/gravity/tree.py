@@ -928,8 +928,8 @@ def _delta_sum(v, i: ti.template(), l: ti.template(), m: ti.template(), dt: ti.t
 
 
 @ti.func
-def _m2l_dt(loc, lrow: ti.template(), start, cnt, cx, cy, cz, wnode: ti.template(), wmom: ti.template(), eps2,
-            quad: ti.template(), traceless: ti.template(), inv_l, inv_m, dt: ti.template()):
+def _m2l(loc, lrow: ti.template(), start, cnt, cx, cy, cz, wnode: ti.template(), wmom: ti.template(), eps2,
+         quad: ti.template(), traceless: ti.template(), inv_l, inv_m, dt: ti.template()):
     """Local expansion about the group centre c of the cnt nodes (com, mass, I) in the DFS rows
     lrow[start:start+cnt] of the node tables ``wnode``, ``wmom``, added to ``loc`` term by term.
 
@@ -1104,19 +1104,6 @@ def _m2l_dt(loc, lrow: ti.template(), start, cnt, cx, cy, cz, wnode: ti.template
 
 
 @ti.func
-def _m2l(loc, lrow: ti.template(), start, cnt, cx, cy, cz, wnode: ti.template(), wmom: ti.template(), eps2,
-         quad: ti.template(), traceless: ti.template()):
-    """:func:`_m2l_dt` in double precision, in the state's units."""
-    return _m2l_dt(loc, lrow, start, cnt, cx, cy, cz, wnode, wmom, eps2, quad, traceless, 1.0, 1.0, ti.f64)
-
-
-@ti.func
-def _l2p(loc, lo, hi, cx, cy, cz, xs: ti.template(), asort: ti.template()):
-    """:func:`_l2p_dt` in double precision, in the state's units."""
-    _l2p_dt(loc, lo, hi, cx, cy, cz, xs, asort, 1.0, 1.0, 1.0, ti.f64)
-
-
-@ti.func
 def _m2l_blocked(lrow: ti.template(), lnext: ti.template(), blk, pos, cnt, block, cx, cy, cz,
                  wnode: ti.template(), wmom: ti.template(), eps2, quad: ti.template(), traceless: ti.template(),
                  inv_l, inv_m, dt: ti.template()):
@@ -1135,8 +1122,8 @@ def _m2l_blocked(lrow: ti.template(), lnext: ti.template(), blk, pos, cnt, block
                 blk = lnext[blk]
                 pos = 0
             seg = ti.min(rem, LBLOCK - pos)
-            part = _m2l_dt(part, lrow, blk * LBLOCK + pos, seg, cx, cy, cz, wnode, wmom, eps2, quad, traceless,
-                           inv_l, inv_m, dt)
+            part = _m2l(part, lrow, blk * LBLOCK + pos, seg, cx, cy, cz, wnode, wmom, eps2, quad, traceless,
+                        inv_l, inv_m, dt)
             pos += seg
             rem -= seg
         loc += part
@@ -1144,8 +1131,8 @@ def _m2l_blocked(lrow: ti.template(), lnext: ti.template(), blk, pos, cnt, block
 
 
 @ti.func
-def _l2p_dt(loc, lo, hi, cx, cy, cz, xs: ti.template(), asort: ti.template(), inv_l, a_fac, p_fac,
-            dt: ti.template()):
+def _l2p(loc, lo, hi, cx, cy, cz, xs: ti.template(), asort: ti.template(), inv_l, a_fac, p_fac,
+         dt: ti.template()):
     """Add the local expansion ``loc`` (see :func:`_m2l`) about c, evaluated at each particle lo..hi-1, to its
     row of ``asort``: a_i = A0_i + A1_ij y_j + 1/2 A2_ijk y_j y_k + 1/6 A3_ijkl y_j y_k y_l
     + 1/24 A4_ijklm y_j y_k y_l y_m and phi = P0 - A0.y - 1/2 A1.yy - 1/6 A2.yyy - 1/24 A3.yyyy
@@ -1463,7 +1450,7 @@ def local_kernel(nsb: ti.i32, nchunk: ti.i32, xs: ti.types.ndarray(), brow: ti.t
     no longer the former walk's bits without fast math).  A kernel of its own so that ``_m2l`` is compiled
     once: the walk compiled in 33 s with the M2L inlined, now in 6.4 s plus 3.7 s for this kernel (offline
     cache off; 2.1 s instead of 3.7 s at a process start with the cache; benchmarks/gravity_ab_split.py).
-    ``dt``: the interactions' precision, as in the walk (:func:`_m2l_dt`, :func:`_l2p_dt`; with f32 the
+    ``dt``: the interactions' precision, as in the walk (:func:`_m2l`, :func:`_l2p`; with f32 the
     expansions are summed and evaluated in the walk's units, :func:`_units`).
     """
     inv_l, inv_m, a_fac, p_fac = _units(wnode)
@@ -1498,9 +1485,9 @@ def local_kernel(nsb: ti.i32, nchunk: ti.i32, xs: ti.types.ndarray(), brow: ti.t
                     lo = bfirst[g]
                     hi = lo + (skip[row] - row + 1) // 2
                     if cnt > 0:
-                        _l2p_dt(loc, lo, hi, cen[0], cen[1], cen[2], xs, asort, inv_l, a_fac, p_fac, dt)
+                        _l2p(loc, lo, hi, cen[0], cen[1], cen[2], xs, asort, inv_l, a_fac, p_fac, dt)
                     if ns > 0:
-                        _l2p_dt(sloc, lo, hi, scen[0], scen[1], scen[2], xs, asort, inv_l, a_fac, p_fac, dt)
+                        _l2p(sloc, lo, hi, scen[0], scen[1], scen[2], xs, asort, inv_l, a_fac, p_fac, dt)
 
 
 @ti.kernel
