@@ -16,8 +16,11 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from taisph.config.loader import load_scenario
 from taisph.errors import ConfigError
 from taisph.gravity import DirectGravity, TreeGravity, gravity_solver
+from taisph.simulation import Simulation
+from tests.helpers import scenario
 from tests.test_gravity_split import _support_pairs
 from tests.test_gravity_tree import _random_set, _rel_errors, _solve, plummer_sphere
 
@@ -123,3 +126,14 @@ def test_interaction_precision_is_checked_and_passed_through():
     assert gravity_solver("tree", 10, interaction_precision="f32").interaction_precision == "f32"
     assert isinstance(gravity_solver("direct", 10, interaction_precision="f32"), DirectGravity)
     assert TreeGravity(10).interaction_precision == "f64"
+
+
+def test_interaction_precision_from_a_scenario():
+    """gravity.interaction_precision of a scenario file reaches the simulation's tree solver; a bad value is
+    one ConfigError naming the file and the key."""
+    sim = Simulation.from_file(scenario("gravity_merge"),
+                               overrides=["setup.spacing=125e3", "gravity.interaction_precision=f32"])
+    assert isinstance(sim.gravity, TreeGravity) and sim.gravity.interaction_precision == "f32"
+    with pytest.raises(ConfigError) as err:
+        load_scenario(scenario("gravity_merge"), overrides=["gravity.interaction_precision=f16"])
+    assert err.value.key == "gravity.interaction_precision" and "gravity_merge.toml" in str(err.value)
