@@ -43,7 +43,14 @@ with contextlib.redirect_stdout(sys.stderr):      # Taichi prints its banner on 
 
     import taisph.runtime as runtime
     from taisph.gravity import DirectGravity, TreeGravity
-    from taisph.gravity.barnes_hut import GROUP_SIZE, INTERACTION_PRECISION, LEAF_SIZE, LOCAL_RATIO, THETA
+    from taisph.gravity.barnes_hut import (
+        GROUP_SIZE,
+        INTERACTION_PRECISION,
+        INTERACTION_PRECISIONS,
+        LEAF_SIZE,
+        LOCAL_RATIO,
+        THETA,
+    )
     from taisph.gravity.softening import KERNEL, pair
 
 NS = (1_000, 3_000, 10_000, 30_000, 100_000, 300_000, 1_000_000)
@@ -168,7 +175,7 @@ def main() -> None:
     ap.add_argument("--local-ratio", type=float, default=LOCAL_RATIO,
                     help="local-expansion opening angle over theta (0: no local expansions)")
     ap.add_argument("--monopole", action="store_true", help="taisph without quadrupoles")
-    ap.add_argument("--interaction-precision", default=INTERACTION_PRECISION, choices=["f64", "f32"],
+    ap.add_argument("--interaction-precision", default=INTERACTION_PRECISION, choices=INTERACTION_PRECISIONS,
                     help="TreeGravity's interaction_precision: the arithmetic of its walk's interactions")
     ap.add_argument("--peer", action="store_true", help="compare with pytreegrav (see the module docstring)")
     ap.add_argument("--out", default=None, help="also write the JSON to this file")

@@ -42,7 +42,7 @@ def main() -> None:
         ls = int(v[5]) if len(v) > 5 else barnes_hut.LEAF_SIZE
         barnes_hut.SUPER_SIZE = int(v[2])
         tg = TreeGravity(n, theta=v[0], G=1.0, local_ratio=v[1], group_size=gs, leaf_size=ls,
-                         interaction_precision=prec or "f64")
+                         interaction_precision=prec or barnes_hut.INTERACTION_PRECISION)
         if len(v) > 6:
             tg.sub_size = int(v[6])
         tg.build(xn, m, h)

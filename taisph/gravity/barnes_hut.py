@@ -16,7 +16,8 @@ THETA = 0.6          # default opening angle (group walk: error <= pytreegrav's 
 GROUP_SIZE = 48      # at most this many particles per walk group (bucket); 32 until 2026-12-23:
 #                      48 is 1-15 % faster at 6.6e3-1e6 particles at equal or lower error (benchmarks/README.md)
 LEAF_SIZE = 4        # an opened node with at most this many particles is summed pair by pair
-INTERACTION_PRECISION = "f64"  # arithmetic of the walk's interactions: "f64" or "f32" (see TreeGravity)
+INTERACTION_PRECISION = "f64"  # arithmetic of the walk's interactions, one of INTERACTION_PRECISIONS (see TreeGravity)
+INTERACTION_PRECISIONS = ("f64", "f32")
 LOCAL_RATIO = 0.95   # local-expansion opening angle theta_L = LOCAL_RATIO x theta (0: no local expansions)
 THETA_L_MAX = 0.7    # ... at most this (the expansion converges for theta_L < 1)
 SKIN = 0.5
@@ -105,7 +106,7 @@ class TreeGravity:
                  group_size: int = GROUP_SIZE, skin: float = SKIN, rebuild_interval: int = REBUILD_INTERVAL,
                  local_ratio: float = LOCAL_RATIO, interaction_precision: str = INTERACTION_PRECISION) -> None:
         self.mode = check_common(capacity, G, softening, eps)
-        if interaction_precision not in ("f32", "f64"):
+        if interaction_precision not in INTERACTION_PRECISIONS:
             raise ConfigError(None, "gravity.interaction_precision", interaction_precision,
                               'must be "f32" or "f64"')
         if not (math.isfinite(theta) and theta >= 0.0):
