@@ -4,6 +4,8 @@
         [--taisph-theta 0.4,0.5,0.6,0.7,0.8,1.0] [--pytreegrav-theta 0.3,0.4,0.5,0.6,0.7] [--rounds 5]
         [--out FILE]
 
+A taisph entry THETA/GROUP/LEAF (e.g. ``0.8/32/4``) also sets the group and leaf sizes of that configuration.
+
 ``bench_gravity.py --peer`` compares the two codes at one setting each: taisph's defaults against pytreegrav
 at theta = 0.5.  That ratio depends on where each code's default sits on its own accuracy curve.  This
 script measures the curves instead.  Both codes run a sweep of opening angles on the same particles as
@@ -46,6 +48,18 @@ def _floats(text: str) -> list[float]:
     return [float(v) for v in text.split(",") if v.strip()]
 
 
+def _taisph_config(spec: str) -> tuple[float, int, int]:
+    """THETA or THETA/GROUP/LEAF -> (theta, group size, leaf size); the defaults where not given."""
+    from taisph.gravity.barnes_hut import GROUP_SIZE, LEAF_SIZE
+
+    parts = spec.split("/")
+    if len(parts) == 1:
+        return float(parts[0]), GROUP_SIZE, LEAF_SIZE
+    if len(parts) == 3:
+        return float(parts[0]), int(parts[1]), int(parts[2])
+    raise SystemExit(f"--taisph-theta: {spec!r} is neither THETA nor THETA/GROUP/LEAF")
+
+
 def front(points: list[dict], err: float) -> dict | None:
     """The fastest of ``points`` (dicts with "err" and "s") whose error is at most ``err``; None if none is."""
     ok = [p for p in points if p["err"] <= err]
@@ -61,6 +75,7 @@ def equal_error_rows(taisph: list[dict], ptg: list[dict]) -> list[dict]:
         row: dict = {"err": e}
         if a is not None:
             row["taisph_theta"], row["taisph_s"], row["taisph_err"] = a["theta"], a["s"], a["err"]
+            row["taisph_group"], row["taisph_leaf"] = a["group"], a["leaf"]
         if b is not None:
             row["pytreegrav_theta"], row["pytreegrav_s"], row["pytreegrav_err"] = b["theta"], b["s"], b["err"]
         if a is not None and b is not None:
@@ -69,7 +84,7 @@ def equal_error_rows(taisph: list[dict], ptg: list[dict]) -> list[dict]:
     return rows
 
 
-def sweep(n: int, ics: str, t_thetas: list[float], p_thetas: list[float], rounds: int) -> dict:
+def sweep(n: int, ics: str, t_thetas: list[str], p_thetas: list[float], rounds: int) -> dict:
     import bench_gravity as bg
     import pytreegrav
 
@@ -77,16 +92,17 @@ def sweep(n: int, ics: str, t_thetas: list[float], p_thetas: list[float], rounds
 
     x, m, h, idx, a_ref = bg.tuning_particles(n, ics)
     fns, errs = {}, {}
-    for th in t_thetas:
-        tg = TreeGravity(n, theta=th, G=1.0)
+    for spec in t_thetas:
+        th, gs, ls = _taisph_config(spec)
+        tg = TreeGravity(n, theta=th, G=1.0, group_size=gs, leaf_size=ls)
         acc, pot = np.zeros((n, 3)), np.zeros(n)
 
         def call(tg=tg, acc=acc, pot=pot):
             tg.build(x, m, h)
             tg.walk(acc, pot)
         call()                                                  # warm-up (compilation)
-        errs[("taisph", th)] = bg._rms_rel(acc[idx], a_ref)
-        fns[("taisph", th)] = call
+        errs[("taisph", spec)] = bg._rms_rel(acc[idx], a_ref)
+        fns[("taisph", spec)] = call
     pytreegrav.Accel(x[:2000], m[:2000], 2 * h[:2000], theta=0.5, parallel=True, method="tree")   # Numba
     for th in p_thetas:
         def pcall(th=th):
@@ -98,7 +114,10 @@ def sweep(n: int, ics: str, t_thetas: list[float], p_thetas: list[float], rounds
     timed = bg._alternated(fns, rounds)
     pts = {"taisph": [], "pytreegrav": []}
     for (code, th), (med, mn, cpu) in timed.items():
-        pts[code].append({"theta": th, "s": med, "min_s": mn, "cpu_s": cpu, "err": errs[(code, th)]})
+        pt = {"theta": th, "s": med, "min_s": mn, "cpu_s": cpu, "err": errs[(code, th)]}
+        if code == "taisph":
+            pt["theta"], pt["group"], pt["leaf"] = _taisph_config(th)
+        pts[code].append(pt)
     ref = front(pts["pytreegrav"], errs[("pytreegrav", 0.5)]) if ("pytreegrav", 0.5) in errs else None
     out = {"N": n, "ics": ics, "rounds": rounds, "started": t0, "load_average_1min": [load0, os.getloadavg()[0]],
            "taisph": pts["taisph"], "pytreegrav": pts["pytreegrav"],
@@ -126,7 +145,8 @@ def main() -> None:
     import numba
 
     numba.set_num_threads(args.threads)
-    rows = [sweep(int(args.n), ics, _floats(args.taisph_theta), _floats(args.pytreegrav_theta), args.rounds)
+    specs = [v.strip() for v in args.taisph_theta.split(",") if v.strip()]
+    rows = [sweep(int(args.n), ics, specs, _floats(args.pytreegrav_theta), args.rounds)
             for ics in args.ics.split(",")]
     out = {"device": rt.describe(), "host": platform.processor() or platform.machine(), "threads": args.threads,
            "peer": f"pytreegrav {version('pytreegrav')}, method tree, monopole, parallel (Numba threads)",
