@@ -30,7 +30,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import json
 import os
 import platform
 import sys
@@ -150,14 +149,12 @@ def main() -> None:
             for ics in args.ics.split(",")]
     out = {"device": rt.describe(), "host": platform.processor() or platform.machine(), "threads": args.threads,
            "peer": f"pytreegrav {version('pytreegrav')}, method tree, monopole, parallel (Numba threads)",
-           "taisph": "TreeGravity defaults except theta; time = build + walk",
+           "taisph": "TreeGravity defaults except theta (and group/leaf where given); time = build + walk",
            "ratio": "T_pytreegrav(e) / T_taisph(e), T the median time of the fastest configuration with RMS "
                     "relative force error <= e", "rows": rows}
-    text = json.dumps(out, indent=1)
-    print(text)
-    if args.out:
-        with open(args.out, "w") as f:
-            f.write(text + "\n")
+    import bench_gravity as bg
+
+    bg._emit(out, args.out)
 
 
 if __name__ == "__main__":
