@@ -56,7 +56,7 @@ def _taisph_config(spec: str) -> tuple[float, int, int]:
         return float(parts[0]), GROUP_SIZE, LEAF_SIZE
     if len(parts) == 3:
         return float(parts[0]), int(parts[1]), int(parts[2])
-    raise SystemExit(f"--taisph-theta: {spec!r} is neither THETA nor THETA/GROUP/LEAF")
+    raise ValueError(f"{spec!r} is neither THETA nor THETA/GROUP/LEAF")
 
 
 def front(points: list[dict], err: float) -> dict | None:
@@ -117,11 +117,10 @@ def sweep(n: int, ics: str, t_thetas: list[str], p_thetas: list[float], rounds: 
         if code == "taisph":
             pt["theta"], pt["group"], pt["leaf"] = _taisph_config(th)
         pts[code].append(pt)
-    ref = front(pts["pytreegrav"], errs[("pytreegrav", 0.5)]) if ("pytreegrav", 0.5) in errs else None
     out = {"N": n, "ics": ics, "rounds": rounds, "started": t0, "load_average_1min": [load0, os.getloadavg()[0]],
            "taisph": pts["taisph"], "pytreegrav": pts["pytreegrav"],
            "ratio_at_equal_error": equal_error_rows(pts["taisph"], pts["pytreegrav"])}
-    if ref is not None:
+    if ("pytreegrav", 0.5) in errs:
         e = errs[("pytreegrav", 0.5)]
         a = front(pts["taisph"], e)
         out["at_pytreegrav_theta_0.5"] = {"err": e, "pytreegrav_s": timed[("pytreegrav", 0.5)][0],
@@ -139,13 +138,19 @@ def main() -> None:
     ap.add_argument("--threads", type=int, default=2, help="CPU threads of Taichi and Numba")
     ap.add_argument("--out", default=None)
     args = ap.parse_args()
+    specs = [v.strip() for v in args.taisph_theta.split(",") if v.strip()]
+    try:
+        for spec in specs:
+            _taisph_config(spec)
+        p_thetas = _floats(args.pytreegrav_theta)
+    except ValueError as err:
+        ap.error(f"--taisph-theta / --pytreegrav-theta: {err}")      # one line, exit 2
     with contextlib.redirect_stdout(sys.stderr):
         rt = runtime.init("cpu", "f64", threads=args.threads)
     import numba
 
     numba.set_num_threads(args.threads)
-    specs = [v.strip() for v in args.taisph_theta.split(",") if v.strip()]
-    rows = [sweep(int(args.n), ics, specs, _floats(args.pytreegrav_theta), args.rounds)
+    rows = [sweep(int(args.n), ics, specs, p_thetas, args.rounds)
             for ics in args.ics.split(",")]
     out = {"device": rt.describe(), "host": platform.processor() or platform.machine(), "threads": args.threads,
            "peer": f"pytreegrav {version('pytreegrav')}, method tree, monopole, parallel (Numba threads)",
