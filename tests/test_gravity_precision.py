@@ -128,6 +128,19 @@ def test_interaction_precision_is_checked_and_passed_through():
     assert TreeGravity(10).interaction_precision == "f64"
 
 
+def test_scenario_schema_allows_exactly_the_solver_precisions():
+    """The config room cannot import the gravity room (arrows point down), so its Literal repeats
+    barnes_hut.INTERACTION_PRECISIONS: this keeps the two lists equal."""
+    from typing import get_args
+
+    from taisph.config.schema import GravityConfig
+    from taisph.gravity.barnes_hut import INTERACTION_PRECISIONS
+
+    allowed = get_args(GravityConfig.model_fields["interaction_precision"].annotation)
+    assert set(allowed) == set(INTERACTION_PRECISIONS)
+    assert GravityConfig().interaction_precision == TreeGravity(10).interaction_precision
+
+
 def test_interaction_precision_from_a_scenario():
     """gravity.interaction_precision of a scenario file reaches the simulation's tree solver; a bad value is
     one ConfigError naming the file and the key."""

@@ -108,7 +108,7 @@ class TreeGravity:
         self.mode = check_common(capacity, G, softening, eps)
         if interaction_precision not in INTERACTION_PRECISIONS:
             raise ConfigError(None, "gravity.interaction_precision", interaction_precision,
-                              'must be "f32" or "f64"')
+                              "must be one of " + ", ".join(f'"{v}"' for v in INTERACTION_PRECISIONS))
         if not (math.isfinite(theta) and theta >= 0.0):
             raise ConfigError(None, "gravity.theta", theta, "opening angle must be finite and >= 0")
         if not isinstance(leaf_size, (int, np.integer)) or leaf_size < 1:
