@@ -265,10 +265,10 @@ def _median_time(fn, repeat: int, cpu: list | None = None) -> float:
     return float(np.median(ts))
 
 
-def _alternated(fns: dict, rounds: int) -> dict:
+def alternated_samples(fns: dict, rounds: int) -> tuple[dict, dict]:
     """Each function called once per round, the order reversed every other round (so that a slow drift of
-    a shared machine loads both alike): per name (median wall time, minimum wall time, median process CPU
-    time) of its ``rounds`` calls."""
+    a shared machine loads both alike): per name the lists of wall times and of process CPU times (all
+    threads) of its ``rounds`` calls, in call order."""
     ts: dict = {k: [] for k in fns}
     cs: dict = {k: [] for k in fns}
     names = list(fns)
@@ -280,6 +280,13 @@ def _alternated(fns: dict, rounds: int) -> dict:
             ti.sync()
             ts[k].append(time.perf_counter() - t0)
             cs[k].append(time.process_time() - c0)
+    return ts, cs
+
+
+def _alternated(fns: dict, rounds: int) -> dict:
+    """:func:`alternated_samples` summarised: per name (median wall time, minimum wall time, median process
+    CPU time) of its ``rounds`` calls."""
+    ts, cs = alternated_samples(fns, rounds)
     return {k: (float(np.median(ts[k])), float(min(ts[k])), float(np.median(cs[k]))) for k in fns}
 
 

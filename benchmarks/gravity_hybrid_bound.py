@@ -72,14 +72,6 @@ def correction_kernel(x: ti.types.ndarray(), m: ti.types.ndarray(), h: ti.types.
         pot[i] += phi
 
 
-def _cpu(fn) -> float:
-    ti.sync()
-    c0 = time.process_time()
-    fn()
-    ti.sync()
-    return time.process_time() - c0
-
-
 def main() -> None:
     n = int(float(sys.argv[1])) if len(sys.argv) > 1 else 100_000
     ics = sys.argv[2] if len(sys.argv) > 2 else "uniform"
@@ -120,11 +112,7 @@ def main() -> None:
     fns["grid_cell_order"] = lambda: grid_c.build(xc, hc, n)
     fns["correction_cell_order"] = lambda: correction_kernel(xc, mc, hc, n, grid_c.nbr, grid_c.nnb, scratch_a,
                                                              scratch_p)
-    times: dict = {k: [] for k in fns}
-    names = list(fns)
-    for r in range(rep):
-        for k in (names if r % 2 == 0 else names[::-1]):
-            times[k].append(_cpu(fns[k]))
+    _, times = bg.alternated_samples(fns, rep)                 # process CPU times
     stat = {k: (float(min(v[1:] or v)), float(np.median(v[1:] or v))) for k, v in times.items()}
     g_given, g_cell, corr = stat["grid_as_given"], stat["grid_cell_order"], stat["correction_cell_order"]
     out_rows = []
