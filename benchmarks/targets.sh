@@ -15,16 +15,18 @@
 # BASE_REF (95f75df), ROUNDS (4), PYSPH (/tmp/pysph-venv/bin/pysph).
 set -u
 ROOT=$(cd "$(dirname "$0")/.." && pwd)
-OUT=$(realpath -m "${1:-$ROOT/benchmarks/results/targets_$(date -u +%Y%m%d_%H%M)}")
+OUT=${1:-$ROOT/benchmarks/results/targets_$(date -u +%Y%m%d_%H%M)}
 PY=${PY:-python}
 THREADS=${THREADS:-2}
 BASE_REF=${BASE_REF:-95f75df}
 ROUNDS=${ROUNDS:-4}
 PYSPH=${PYSPH:-/tmp/pysph-venv/bin/pysph}
 mkdir -p "$OUT"
+OUT=$(cd "$OUT" && pwd)
 cd "$ROOT"
-log() { echo "[$(date -u '+%F %T') UTC, load $(cut -d' ' -f1-3 /proc/loadavg)] $*" | tee -a "$OUT/targets.log"; }
-log "start: $(git rev-parse --short HEAD) ($(git status --porcelain | wc -l) uncommitted paths), $(nproc) CPUs"
+now() { "$PY" -c 'import time; print(time.time())'; }
+log() { echo "[$(date -u '+%F %T') UTC, load $(uptime | sed 's/.*load averages*: //')] $*" | tee -a "$OUT/targets.log"; }
+log "start: $(git rev-parse --short HEAD) ($(git status --porcelain | wc -l) uncommitted paths), $(getconf _NPROCESSORS_ONLN) CPUs"
 
 log "1/4 gravity against pytreegrav"
 "$PY" benchmarks/bench_gravity.py --peer --min-n 1e5 --max-n 1e6 --targets 500 --threads "$THREADS" \
@@ -54,10 +56,10 @@ else
 fi
 
 log "4/4 wet_planetesimals stage"
-t0=$EPOCHREALTIME
+t0=$(now)
 "$PY" -m taisph run scenarios/wet_planetesimals.toml --threads "$THREADS" --out "$OUT/stage_run" --quiet \
     > "$OUT/stage.log" 2>&1 || log "  failed (stage.log)"
-echo "$t0 $EPOCHREALTIME" > "$OUT/stage_start_end_s.txt"
+echo "$t0 $(now)" > "$OUT/stage_start_end_s.txt"
 "$PY" -m taisph fragments "$OUT/stage_run" > "$OUT/stage_fragments.txt" 2>&1 || log "  fragments failed"
 rm -rf "$OUT/stage_run"
 log "done"
