@@ -12,10 +12,12 @@ Prints JSON.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import re
 import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -43,11 +45,12 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=100)
     args = ap.parse_args()
 
-    from taisph import runtime
-    from taisph.simulation import Simulation
-
     load0 = os.getloadavg()
-    rt = runtime.init("cpu", "f64", args.threads)
+    with contextlib.redirect_stdout(sys.stderr):      # Taichi prints its banner on stdout: keep stdout JSON
+        from taisph import runtime
+        from taisph.simulation import Simulation
+
+        rt = runtime.init("cpu", "f64", args.threads)
     sims = {f: Simulation.from_file(ROOT / "scenarios" / "rubber_rings.toml",
                                     overrides=["setup.spacing=0.05", f"sph.sml_factor={f}"]) for f in (1.3, 1.5)}
     for sim in sims.values():

@@ -61,6 +61,7 @@ t0=$(now)
     > "$OUT/stage.log" 2>&1 || log "  failed (stage.log)"
 echo "$t0 $(now)" > "$OUT/stage_start_end_s.txt"
 "$PY" -m taisph fragments "$OUT/stage_run" > "$OUT/stage_fragments.txt" 2>&1 || log "  fragments failed"
+cp "$OUT"/stage_run/fragments/summary_*.json "$OUT/stage_summary.json" || log "  no fragment summary"
 rm -rf "$OUT/stage_run"
 log "done"
 

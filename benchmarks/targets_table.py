@@ -3,7 +3,7 @@
     python benchmarks/targets_table.py OUT
 
 Reads what targets.sh wrote into OUT (``gravity_peer.json``, ``sphere_{head,base}_K.json``, ``rings.json``,
-``stage_start_end_s.txt``, ``stage_fragments.txt``) and prints the table as Markdown. A row whose files are
+``stage_start_end_s.txt``, ``stage_summary.json``) and prints the table as Markdown. A row whose files are
 missing says so. The targets are the issue's: gravity ≥ 3× pytreegrav at an RMS force error ≤ pytreegrav's;
 the 3-D sphere at ≥ 5e5 particle-steps/s, which is 2.27× the issue's 2.2e5 of its base revision and is
 judged here as that ratio against the base measured in the same run (absolute rates differ between machines);
@@ -14,7 +14,6 @@ within 1 % of the stage's outcome before the speed work.
 from __future__ import annotations
 
 import json
-import re
 import statistics
 import sys
 from pathlib import Path
@@ -26,11 +25,7 @@ SPHERE_RATIO = 5e5 / 2.2e5
 
 
 def _load(path: Path):
-    """The JSON object of a file, from its first line that opens one (Taichi prints its banner to stdout)."""
-    if not path.exists():
-        return None
-    m = re.search(r"^\{", path.read_text(), re.M)
-    return json.loads(m.string[m.start():]) if m else None
+    return json.loads(path.read_text()) if path.exists() else None
 
 
 def gravity_rows(out: Path) -> list[str]:
@@ -80,21 +75,17 @@ def rings_row(out: Path) -> list[str]:
 
 
 def stage_row(out: Path) -> list[str]:
-    times, frag = out / "stage_start_end_s.txt", out / "stage_fragments.txt"
-    if not times.exists() or not frag.exists():
+    """The stage's wall time and the outcome from the summary that ``taisph fragments`` writes
+    (:func:`taisph.analysis.fragments.summarise`, copied to ``stage_summary.json``)."""
+    times, summary = out / "stage_start_end_s.txt", _load(out / "stage_summary.json")
+    if not times.exists():
         return ["| wet_planetesimals stage | not measured | ≤ 80 s, same outcome | |"]
     t0, t1 = (float(x) for x in times.read_text().split())
-    text = frag.read_text()
-    got = {}
-    m = re.search(r"largest remnant:.*\(([0-9.]+) % of", text)
-    if m:
-        got["largest remnant"] = float(m.group(1))
-    m = re.search(r"\(([0-9.]+) % retained", text)
-    if m:
-        got["water retained"] = float(m.group(1))
-    same = len(got) == 2 and all(abs(got[k] / v - 1) <= 0.01 for k, v in STAGE_REFERENCE.items())
-    outcome = ", ".join(f"{k} {got.get(k, float('nan')):.3f} % (before: {v:.3f} %)"
-                        for k, v in STAGE_REFERENCE.items())
+    got = {} if summary is None else {"largest remnant": 100 * summary["largest_remnant_mass_fraction"],
+                                      "water retained": 100 * summary["water_retained_fraction"]}
+    same = bool(got) and all(abs(got[k] / v - 1) <= 0.01 for k, v in STAGE_REFERENCE.items())
+    outcome = ("no fragment summary" if summary is None else
+               ", ".join(f"{k} {got[k]:.3f} % (before: {v:.3f} %)" for k, v in STAGE_REFERENCE.items()))
     ok = t1 - t0 <= 80 and same
     return [f"| wet_planetesimals.toml stage (whole `taisph run`, wall) | {t1 - t0:.1f} s; {outcome} | ≤ 80 s, "
             f"outcome within 1 % | {'met' if ok else 'not met'} |"]

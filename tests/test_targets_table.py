@@ -1,18 +1,22 @@
 """benchmarks/targets_table.py: issue 10's table from a targets.sh run, judged row by row.
 
-The stage row reads the text of ``taisph fragments``; these tests write that text with the package's own
-``summary_text``, so a change of its format that the table would misread fails here.
+The stage row reads the summary that ``taisph fragments`` writes (``summary_TAG.json`` of
+:func:`taisph.analysis.fragments.analyse_run`); one test makes that file with the package itself, so a change
+of its keys that the table would misread fails here.
 """
 
 from __future__ import annotations
 
 import importlib.util
 import json
+import shutil
 from pathlib import Path
 
+import numpy as np
 import pytest
 
-from taisph.analysis.fragments import summary_text
+from taisph.analysis.fragments import analyse_run
+from tests.test_fragments import G, lattice, write_snapshot
 
 SCRIPT = Path(__file__).resolve().parents[1] / "benchmarks" / "targets_table.py"
 pytestmark = pytest.mark.skipif(not SCRIPT.exists(), reason="benchmarks/ not beside the tests")
@@ -26,17 +30,6 @@ def table():
     return mod
 
 
-def _summary(largest: float, water: float) -> dict:
-    m_tot, w_tot = 1.0e21, 3.0e20
-    return {"snapshot": "snap_00010", "time": 3600.0, "n_particles": 6652, "n_fragments": 40, "n_aggregates": 3,
-            "linking_length": 1.0, "h_rule": "mean", "excluded_if": [], "total_mass": m_tot,
-            "excluded_mass": 0.0, "largest_remnant_mass": largest * m_tot, "largest_remnant_mass_fraction": largest,
-            "second_remnant_mass": 0.3 * m_tot, "second_remnant_mass_fraction": 0.3,
-            "escaping_mass": (1 - largest) * m_tot, "escaping_mass_fraction": 1 - largest,
-            "total_water_mass": w_tot, "largest_remnant_water_mass": water * w_tot,
-            "water_retained_fraction": water, "largest_remnant_water_fraction": water * w_tot / (largest * m_tot)}
-
-
 @pytest.mark.parametrize(("wall", "largest", "water", "verdict"), [
     (58.5, 0.65061, 0.61395, "| met |"),          # the stage's outcome, in time
     (58.5, 0.6541, 0.6180, "| met |"),            # both within 1 %
@@ -46,17 +39,35 @@ def _summary(largest: float, water: float) -> dict:
 ])
 def test_stage_row(tmp_path, table, wall, largest, water, verdict):
     (tmp_path / "stage_start_end_s.txt").write_text(f"1000.0 {1000.0 + wall}\n")
-    (tmp_path / "stage_fragments.txt").write_text(summary_text(_summary(largest, water)) + "\n")
+    (tmp_path / "stage_summary.json").write_text(json.dumps(
+        {"largest_remnant_mass_fraction": largest, "water_retained_fraction": water}))
     (row,) = table.stage_row(tmp_path)
     assert row.endswith(verdict)
     assert f"{wall:.1f} s" in row and f"{100 * water:.3f} %" in row
 
 
-def test_stage_row_unreadable_fragments(tmp_path, table):
+def test_stage_row_without_fragment_summary(tmp_path, table):
     (tmp_path / "stage_start_end_s.txt").write_text("0 50\n")
-    (tmp_path / "stage_fragments.txt").write_text("taisph fragments: no snapshot\n")
     (row,) = table.stage_row(tmp_path)
-    assert row.endswith("| not met |") and "nan" in row
+    assert row.endswith("| not met |") and "no fragment summary" in row
+
+
+def test_stage_row_reads_the_summary_taisph_fragments_writes(tmp_path, table):
+    """A rocky clump holding a bound icy clump (its remnant) and an escaping icy clump: the largest remnant
+    is 64.8e12 of 65.6e12 kg, and it retains half the water (analyse_run, as tests/test_fragments.py)."""
+    x = np.concatenate([lattice(4, 1.0), lattice(2, 1.0, (30, 0, 0)), lattice(2, 1.0, (0, 60, 0))])
+    m = np.concatenate([np.full(64, 1e12), np.full(8, 1e11), np.full(8, 1e11)])
+    v = np.zeros_like(x)
+    v[72:, 0] = 100.0
+    mat = np.r_[np.zeros(64, int), np.ones(16, int)]
+    run = tmp_path / "stage_run"
+    write_snapshot(run / "snapshots" / "snap_00001.h5", x, v, m, np.full(80, 1.5), mat, np.zeros(80),
+                   ["basalt", "ice"], [False, True], G, t=2.5)
+    shutil.copy(analyse_run(run).files["summary"], tmp_path / "stage_summary.json")
+    (tmp_path / "stage_start_end_s.txt").write_text("0 50\n")
+    (row,) = table.stage_row(tmp_path)
+    assert f"largest remnant {100 * 64.8e12 / 65.6e12:.3f} %" in row and "water retained 50.000 %" in row
+    assert row.endswith("| not met |")       # far from the stage's own outcome
 
 
 def test_gravity_rows(tmp_path, table):
