@@ -17,6 +17,8 @@ set -u
 ROOT=$(cd "$(dirname "$0")/.." && pwd)
 OUT=${1:-$ROOT/benchmarks/results/targets_$(date -u +%Y%m%d_%H%M)}
 PY=${PY:-python}
+# a path relative to the caller's directory (PY=.venv/bin/python) made absolute: the sphere rounds run in other directories
+case $PY in */*) PY=$(cd "$(dirname "$PY")" && pwd)/$(basename "$PY") ;; esac
 THREADS=${THREADS:-2}
 BASE_REF=${BASE_REF:-95f75df}
 ROUNDS=${ROUNDS:-4}
