@@ -6,7 +6,8 @@
 ``--peer``: taisph's TreeGravity (its defaults) against pytreegrav (``pip install .[bench]``; Accel,
 method "tree", theta 0.5, quadrupole off, parallel Numba) in one process on identical particles (Plummer
 sphere and uniform ball, N = 1e4, 1e5, 1e6 up to ``--max-n``, kernel softening h = 1.2 mean spacing,
-pytreegrav's softening = support 2h, the same M4 kernel): wall time of both (median and minimum of
+pytreegrav's softening = support 2h, the same M4 kernel; taisph computes accelerations only, ``pot=None``,
+as pytreegrav's Accel does, and is also timed with the potential): wall time of both (median and minimum of
 ``--repeat`` calls after a warm-up call that compiles, excluded; the two codes called alternately, the order
 reversed every other round), their ratio, RMS relative force error of both over ``--targets`` random
 particles against each code's own exact sum (the two exact sums agree to 1e-13), and the time of a
@@ -323,23 +324,27 @@ def _peer_row(n: int, ics: str, args, rt) -> dict:
     h = np.full(n, 1.2 * (4.0 * math.pi / 3.0 / n) ** (1.0 / 3.0))
     real = rt.np_real
     xt, mt, ht = xn.astype(real), m.astype(real), h.astype(real)
-    acc, pot = np.zeros((n, 3), real), np.zeros(n, real)
+    acc, pot, acc_p = np.zeros((n, 3), real), np.zeros(n, real), np.zeros((n, 3), real)
     tg = TreeGravity(n, theta=args.theta, G=1.0, leaf_size=args.leaf_size, group_size=args.group_size,
                      quadrupole=not args.monopole, local_ratio=args.local_ratio,
                      interaction_precision=args.interaction_precision)
     tg.build(xt, mt, ht)
-    tg.walk(acc, pot)                                               # warm-up (compilation)
+    tg.walk(acc)                                                    # warm-up (compilation), both variants
+    tg.walk(acc_p, pot)
     load0 = os.getloadavg()[0]
     t_build = _median_time(lambda: tg.build(xt, mt, ht), rep)
     t_refit = _median_time(lambda: tg.update(xt, mt, ht), rep)      # unchanged positions: refits
-    t_walk = _median_time(lambda: tg.walk(acc, pot), rep)
+    t_walk = _median_time(lambda: tg.walk(acc), rep)
 
     def ptg(k=n):
         return pytreegrav.Accel(xn[:k], m[:k], 2 * h[:k], theta=0.5, parallel=True, method="tree")
 
     ptg(2000)                                                       # warm-up (Numba compilation)
-    timed = _alternated({"taisph": lambda: (tg.build(xt, mt, ht), tg.walk(acc, pot)), "pytreegrav": ptg}, rep)
+    # taisph as pytreegrav's Accel: accelerations only; and, timed alongside, with the potential as well
+    timed = _alternated({"taisph": lambda: (tg.build(xt, mt, ht), tg.walk(acc)), "pytreegrav": ptg,
+                         "taisph_pot": lambda: (tg.build(xt, mt, ht), tg.walk(acc_p, pot))}, rep)
     (t_tree, t_tree_min, c_tree), (t_ptg, t_ptg_min, c_ptg) = timed["taisph"], timed["pytreegrav"]
+    t_pot, t_pot_min, c_pot = timed["taisph_pot"]
     load1 = os.getloadavg()[0]
     n_mult, n_pair = tg.interactions()
     a_ptg = ptg()
@@ -356,6 +361,9 @@ def _peer_row(n: int, ics: str, args, rt) -> dict:
         "speed_ratio": t_ptg / t_tree, "speed_ratio_of_minima": t_ptg_min / t_tree_min,
         "exact_sums_agree": _rms_rel(a_ref_ptg, a_ref),
         "taisph_cpu_s": c_tree, "pytreegrav_cpu_s": c_ptg, "cpu_ratio": c_ptg / c_tree,
+        "taisph_with_potential_s": t_pot, "taisph_with_potential_min_s": t_pot_min,
+        "taisph_with_potential_cpu_s": c_pot, "speed_ratio_with_potential": t_ptg / t_pot,
+        "with_potential_acc_max_rel_diff": float(np.abs(acc_p - acc).max() / np.abs(acc).max()),
         "taisph_multipoles_per_particle": n_mult / n, "taisph_pairs_per_particle": n_pair / n,
         "taisph_local_terms_per_particle": tg.local_interactions() / n,
         "taisph_kernel_pairs_per_particle": tg.softened_pairs() / n,
@@ -382,8 +390,10 @@ def peer(args, rt) -> dict:
                "h = 1.2 (4 pi / 3 N)^(1/3)",
         "timing": f"wall clock, median (and minimum) of {args.repeat} calls (2 above N = 1e5) after a warm-up "
                   "call, the two codes called alternately (the order reversed every other round); shared machine",
-        "speed_ratio": "pytreegrav_s / taisph_s (> 1: taisph faster); taisph_s = build + walk; cpu_ratio the "
-                       "same for the process CPU time of the calls (all threads; steadier on a loaded machine)",
+        "speed_ratio": "pytreegrav_s / taisph_s (> 1: taisph faster); taisph_s = build + walk, accelerations "
+                       "only (pot=None), as pytreegrav's Accel returns; cpu_ratio the same for the process CPU "
+                       "time of the calls (all threads; steadier on a loaded machine); *_with_potential: "
+                       "taisph's build + walk with the potential as well, timed in the same rounds",
         "threads": args.threads or os.cpu_count(), "load_average_1min_start_end": [load_start, os.getloadavg()[0]],
         "rows": rows,
     }

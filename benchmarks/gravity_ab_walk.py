@@ -40,6 +40,8 @@ def _walk_old(old, s, acc, pot) -> None:
     """REV's TreeGravity.walk (its walk_kernel signature: no record scratch) on the tree arrays of s."""
     n = s._n
     dt = (s._sum_dt,) if hasattr(old, "_k") else ()       # REV has interaction_precision
+    if hasattr(old, "scatter_acc_kernel"):                 # REV's walk can leave the potential out: keep it
+        dt = (*dt, True)
     old.walk_kernel(n, s._nsb, s._nchunk, s._mcap, s._pcap, s._xs, s._ms, s._hs, s._brow, s._bfirst, s._sbrow,
                     s._sbb, s._pend, s._qcap, s.group_size, barnes_hut.PEND_RADIUS, s._skip, s._lo_row, s._wnode,
                     s._wmom, s._mlist, s._plist, s._pidx, s._slist, s._sidx, max(int(s.sub_size), 1), s._lrow,

@@ -28,6 +28,15 @@ def _load(path: Path):
     return json.loads(path.read_text()) if path.exists() else None
 
 
+def _with_potential(r: dict) -> str:
+    """taisph's time with the potential as well (bench_gravity.py times it alongside since the seventeenth
+    session; the headline is accelerations only, as pytreegrav's Accel returns)."""
+    if "speed_ratio_with_potential" not in r:
+        return ""
+    return (f"; with the potential as well {r['speed_ratio_with_potential']:.2f}× "
+            f"({r['taisph_with_potential_s']:.3f} s)")
+
+
 def gravity_rows(out: Path) -> list[str]:
     d = _load(out / "gravity_peer.json")
     if d is None:
@@ -39,7 +48,8 @@ def gravity_rows(out: Path) -> list[str]:
             f"| gravity vs pytreegrav, {r['ics']}, N = {r['N']:.0e} | {r['speed_ratio']:.2f}× (of the minima "
             f"{r['speed_ratio_of_minima']:.2f}, CPU {r['cpu_ratio']:.2f}); {r['taisph_s']:.3f} s against "
             f"{r['pytreegrav_s']:.3f} s; error {r['taisph_rms_force_err']:.2e} against "
-            f"{r['pytreegrav_rms_force_err']:.2e} | ≥ 3×, error ≤ pytreegrav's | {'met' if ok else 'not met'} |")
+            f"{r['pytreegrav_rms_force_err']:.2e}{_with_potential(r)} | ≥ 3×, error ≤ pytreegrav's | "
+            f"{'met' if ok else 'not met'} |")
     return rows
 
 

@@ -182,15 +182,19 @@ x2 = x + 1e-3 * np.random.default_rng(12).normal(size=x.shape)
 acc2, pot2 = np.zeros_like(acc), np.zeros_like(pot)
 tg.compute(x2, m, h, acc2, pot2)                     # a refit
 assert tg.refits == 1
-np.savez(sys.argv[2], acc=acc, pot=pot, acc2=acc2, pot2=pot2, w=tg.potential_energy())
+w = tg.potential_energy()
+acc3 = np.zeros_like(acc)
+tg.walk(acc3)                                        # the acceleration only
+np.savez(sys.argv[2], acc=acc, pot=pot, acc2=acc2, pot2=pot2, w=w, acc3=acc3)
 """
 
 
 def test_bit_identical_with_one_and_two_threads(tmp_path):
-    """Forces, potentials and the potential energy of a build and of a refit are the same bits with 1 and
-    with 2 CPU threads (each bucket sums its list in a fixed order; the energy is summed in fixed blocks)."""
+    """Forces, potentials and the potential energy of a build and of a refit, and the forces of a walk
+    without the potential, are the same bits with 1 and with 2 CPU threads (each bucket sums its list in a
+    fixed order; the energy is summed in fixed blocks)."""
     out = outputs_by_thread_count(_THREADS_SCRIPT, tmp_path)
-    for key in ("acc", "pot", "acc2", "pot2", "w"):
+    for key in ("acc", "pot", "acc2", "pot2", "w", "acc3"):
         assert np.array_equal(out[1][key], out[2][key]), key
 
 

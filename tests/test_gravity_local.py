@@ -15,7 +15,7 @@ def _expand_rows(wnode: ti.types.ndarray(), wmom: ti.types.ndarray(), lrow: ti.t
     for _ in range(1):
         loc = tree._m2l(ti.Vector([0.0] * tree.L_COLS), lrow, 0, nl, c[0], c[1], c[2], wnode, wmom, 0.0, quad,
                         traceless, 1.0, 1.0, ti.f64)          # f64, in the state's units
-        tree._l2p(loc, 0, nt, c[0], c[1], c[2], xs, out, 1.0, 1.0, 1.0, ti.f64)
+        tree._l2p(loc, 0, nt, c[0], c[1], c[2], xs, out, 1.0, 1.0, 1.0, ti.f64, True)
 
 
 def _expand(src: np.ndarray, nl: int, c: np.ndarray, xs: np.ndarray, nt: int, out: np.ndarray, quad: bool,

@@ -79,6 +79,11 @@ def test_gravity_rows(tmp_path, table):
     (tmp_path / "gravity_peer.json").write_text(json.dumps({"rows": rows}))
     verdicts = [r.rsplit("|", 2)[1].strip() for r in table.gravity_rows(tmp_path)]
     assert verdicts == ["met", "not met", "not met"]      # the third: faster but less accurate
+    # the time with the potential as well is shown beside the headline (accelerations only), not judged
+    rows[0].update(speed_ratio_with_potential=2.9, taisph_with_potential_s=1.0 / 2.9)
+    (tmp_path / "gravity_peer.json").write_text(json.dumps({"rows": rows}))
+    first = table.gravity_rows(tmp_path)[0]
+    assert "with the potential as well 2.90× (0.345 s)" in first and first.endswith("| met |")
 
 
 def test_sphere_and_missing_rows(tmp_path, table):

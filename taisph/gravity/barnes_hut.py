@@ -184,6 +184,7 @@ class TreeGravity:
         self.builds = 0                    # counters of full builds and refits (diagnostics, benchmarks)
         self.refits = 0
         self._last_energy: float | None = 0.0
+        self._with_pot = True              # whether the last walk computed the potential
 
     @property
     def theta_local(self) -> float:
@@ -192,16 +193,19 @@ class TreeGravity:
 
     # -- public ---------------------------------------------------------------------------------------
 
-    def compute(self, x, m, h, acc, pot, n: int | None = None) -> None:
+    def compute(self, x, m, h, acc, pot=None, n: int | None = None) -> None:
         """Overwrite acc[:n] (N,3) and pot[:n] (N,) with the gravitational acceleration and potential.
 
         x (N,3), m (N,), h (N,) smoothing lengths (ignored, may be None, for ``softening="plummer"``).
+        ``pot=None``: the acceleration only, 7-10 % less work (benchmarks/README.md, "accelerations only").
         """
         self.update(x, m, h, n)
         self.walk(acc, pot)
 
     def potential_energy(self) -> float:
-        """W = 1/2 sum_i m_i pot_i of the last compute."""
+        """W = 1/2 sum_i m_i pot_i of the last compute (which must have computed the potential)."""
+        if not self._with_pot:
+            raise TaisphError("gravity: potential_energy() after a walk without the potential (pot=None)")
         if self._last_energy is None:
             self._last_energy = float(self._energy.to_numpy()[0])
         return self._last_energy
@@ -310,15 +314,19 @@ class TreeGravity:
             self._lnext = ti.ndarray(ti.i32, shape=(blocks,))
             self._lrow = ti.ndarray(ti.i32, shape=(blocks * tree.LBLOCK,))
 
-    def walk(self, acc, pot) -> None:
-        """Evaluate acceleration and potential of every particle on the tree of the last :meth:`build`."""
+    def walk(self, acc, pot=None) -> None:
+        """Evaluate acceleration and potential of every particle on the tree of the last :meth:`build`;
+        ``pot=None``: the acceleration only (the walk's potential terms compiled out, tree.walk_kernel)."""
         if self._n is None:
             raise TaisphError("gravity: walk() before build()")
         n = self._n
         acc = as_output(acc, "acc", n, 3)
-        pot = as_output(pot, "pot", n)
+        with_pot = pot is not None
+        if with_pot:
+            pot = as_output(pot, "pot", n)
         self._energy.fill(0.0)
         self._last_energy = None
+        self._with_pot = with_pot
         if n == 0:
             return
         grain = 1 if tree._is_cuda() else tree.CPU_GRAIN
@@ -329,7 +337,7 @@ class TreeGravity:
                              self._mlist, self._plist, self._pidx, self._slist, self._sidx,
                              max(int(self.sub_size), 1), self._lrow, self._lnext, self._lpool, self._lcount_s,
                              self._lcount_b, self.theta_local, self.leaf_size, self.eps ** 2, self.mode,
-                             self.quadrupole, self._asort, self._stats, grain, self._sum_dt)
+                             self.quadrupole, self._asort, self._stats, grain, self._sum_dt, with_pot)
             n_local = self._stats.to_numpy()[:self._nchunk, 2]
             blocks = int(np.maximum(-(-n_local // tree.LBLOCK), 1).sum())     # the walk's need
             if blocks <= self._lnext.shape[0]:
@@ -339,8 +347,11 @@ class TreeGravity:
             tree.local_kernel(self._nsb, self._nchunk, self._xs, self._brow, self._bfirst, self._sbrow, self._sbb,
                               self._skip, self._wnode, self._wmom, self._lrow, self._lnext, self._lcount_s,
                               self._lcount_b, self._lcap, self.eps ** 2, self.quadrupole, self._asort, grain,
-                              self.eps == 0.0, self._sum_dt)
-        tree.scatter_kernel(n, self._ms, self._perm, self.G, self._asort, acc, pot, self._eblock, self._energy)
+                              self.eps == 0.0, self._sum_dt, with_pot)
+        if with_pot:
+            tree.scatter_kernel(n, self._ms, self._perm, self.G, self._asort, acc, pot, self._eblock, self._energy)
+        else:
+            tree.scatter_acc_kernel(n, self._perm, self.G, self._asort, acc)
 
     def interactions(self) -> tuple[int, int]:
         """(multipole, particle-pair) interactions of the last walk, summed over all particles (the self pair

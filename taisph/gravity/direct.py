@@ -193,11 +193,19 @@ class DirectGravity:
         self._energy = ti.ndarray(real, shape=(1,))
         self._soa = ti.ndarray(real, shape=(12, self.capacity))
         self._last_energy = 0.0
+        self._pot_scratch = None
 
-    def compute(self, x, m, h, acc, pot, n: int | None = None) -> None:
-        """Overwrite acc[:n] (N,3) and pot[:n] (N,) with the gravitational acceleration and potential."""
+    def compute(self, x, m, h, acc, pot=None, n: int | None = None) -> None:
+        """Overwrite acc[:n] (N,3) and pot[:n] (N,) with the gravitational acceleration and potential.
+
+        ``pot=None``: the potential goes to a scratch array (the direct sum computes it with the force at
+        little extra cost; TreeGravity leaves it out), and :meth:`potential_energy` still holds."""
         n, x, m, h = prepare_inputs(self.capacity, self.mode, x, m, h, n)
         acc = as_output(acc, "acc", n, 3)
+        if pot is None:
+            if self._pot_scratch is None or self._pot_scratch.shape[0] < n:
+                self._pot_scratch = ti.ndarray(runtime.current().real, shape=(max(n, 1),))
+            pot = self._pot_scratch
         pot = as_output(pot, "pot", n)
         self._energy.fill(0.0)
         if n > 0:

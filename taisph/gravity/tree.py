@@ -619,7 +619,7 @@ def _beyond_support(qx, qy, qz, qh, blo, bhi, hb, dt: ti.template()):
 def _flush(mbase, pbase, nm, npr, lo, hi, xs: ti.template(), hs: ti.template(), mlist: ti.template(),
            plist: ti.template(), pidx: ti.template(), slist: ti.template(), sidx: ti.template(), sub,
            eps2, mode: ti.template(), quad: ti.template(), asort: ti.template(), cen, inv_l, a_fac, p_fac,
-           dt: ti.template()):
+           dt: ti.template(), with_pot: ti.template()):
     """Evaluate an interaction list (nm multipoles, npr source particles) for the bucket particles lo..hi-1;
     returns the pairs summed with the softening kernel and all pairs, summed over the particles.
 
@@ -644,6 +644,7 @@ def _flush(mbase, pbase, nm, npr, lo, hi, xs: ti.template(), hs: ti.template(), 
     relative to the bucket centre ``cen`` in units of l (``inv_l`` = 1/l, as the walk wrote the lists) and
     each particle's sums, made in f32, are added to ``asort`` times ``a_fac`` = M/l^2 (acceleration) and
     ``p_fac`` = M/l (potential); with f64 all of these are the identity and the code is the former one.
+    ``with_pot`` False: the potential is not added to ``asort`` (its terms are then dead code).
     """
     nsoft = 0
     npair = 0
@@ -739,7 +740,8 @@ def _flush(mbase, pbase, nm, npr, lo, hi, xs: ti.template(), hs: ti.template(), 
                 asort[i, 0] = asort[i, 0] + _unscaled(ax, a_fac, dt)
                 asort[i, 1] = asort[i, 1] + _unscaled(ay, a_fac, dt)
                 asort[i, 2] = asort[i, 2] + _unscaled(az, a_fac, dt)
-                asort[i, 3] = asort[i, 3] + _unscaled(phi, p_fac, dt)
+                if ti.static(with_pot):
+                    asort[i, 3] = asort[i, 3] + _unscaled(phi, p_fac, dt)
     else:
         for i in range(lo, hi):
             px = _rel(xs[i, 0], cen[0], inv_l, dt)
@@ -767,7 +769,8 @@ def _flush(mbase, pbase, nm, npr, lo, hi, xs: ti.template(), hs: ti.template(), 
             asort[i, 0] = asort[i, 0] + _unscaled(ax, a_fac, dt)
             asort[i, 1] = asort[i, 1] + _unscaled(ay, a_fac, dt)
             asort[i, 2] = asort[i, 2] + _unscaled(az, a_fac, dt)
-            asort[i, 3] = asort[i, 3] + _unscaled(phi, p_fac, dt)
+            if ti.static(with_pot):
+                asort[i, 3] = asort[i, 3] + _unscaled(phi, p_fac, dt)
         nsoft = npr * (hi - lo)
         npair = nsoft
     return nsoft, npair
@@ -1132,12 +1135,13 @@ def _m2l_blocked(lrow: ti.template(), lnext: ti.template(), blk, pos, cnt, block
 
 @ti.func
 def _l2p(loc, lo, hi, cx, cy, cz, xs: ti.template(), asort: ti.template(), inv_l, a_fac, p_fac,
-         dt: ti.template()):
+         dt: ti.template(), with_pot: ti.template()):
     """Add the local expansion ``loc`` (see :func:`_m2l`) about c, evaluated at each particle lo..hi-1, to its
     row of ``asort``: a_i = A0_i + A1_ij y_j + 1/2 A2_ijk y_j y_k + 1/6 A3_ijkl y_j y_k y_l
     + 1/24 A4_ijklm y_j y_k y_l y_m and phi = P0 - A0.y - 1/2 A1.yy - 1/6 A2.yyy - 1/24 A3.yyyy
     - 1/120 A4.yyyyy, y = x - c (full symmetric sums as sums over sorted index tuples times multiplicity).
-    In the interactions' precision dt: with f32, y in units of l and the result times M/l^2 and M/l."""
+    In the interactions' precision dt: with f32, y in units of l and the result times M/l^2 and M/l.
+    ``with_pot`` False: the acceleration only."""
     for i in range(lo, hi):
         y = ti.Vector([_scaled(xs[i, 0] - cx, inv_l, dt), _scaled(xs[i, 1] - cy, inv_l, dt),
                        _scaled(xs[i, 2] - cz, inv_l, dt)])
@@ -1178,7 +1182,8 @@ def _l2p(loc, lo, hi, cx, cy, cz, xs: ti.template(), asort: ti.template(), inv_l
         asort[i, 0] = asort[i, 0] + _unscaled(a[0], a_fac, dt)
         asort[i, 1] = asort[i, 1] + _unscaled(a[1], a_fac, dt)
         asort[i, 2] = asort[i, 2] + _unscaled(a[2], a_fac, dt)
-        asort[i, 3] = asort[i, 3] + _unscaled(phi, p_fac, dt)
+        if ti.static(with_pot):
+            asort[i, 3] = asort[i, 3] + _unscaled(phi, p_fac, dt)
 
 
 # Iterations per chunk of the walk's outer loop on the CPU (see walk_kernel): Taichi's CPU range-for makes
@@ -1221,7 +1226,8 @@ def walk_kernel(n: ti.i32, nsb: ti.i32, nchunk: ti.i32, mcap: ti.i32, pcap: ti.i
                 sidx: ti.types.ndarray(), sub: ti.i32, lrow: ti.types.ndarray(), lnext: ti.types.ndarray(),
                 lpool: ti.types.ndarray(), lcount_s: ti.types.ndarray(), lcount_b: ti.types.ndarray(),
                 theta_l: float, leaf_size: ti.i32, eps2: float, mode: ti.template(), quad: ti.template(),
-                asort: ti.types.ndarray(), stats: ti.types.ndarray(), grain: ti.template(), dt: ti.template()):
+                asort: ti.types.ndarray(), stats: ti.types.ndarray(), grain: ti.template(), dt: ti.template(),
+                with_pot: ti.template()):
     """Two-level group walk with local expansions: per super-bucket S a walk that collects the far field of
     S into one local expansion and leaves the rest of the tree to its buckets as a list of DFS row ranges;
     per bucket B of S a walk of those ranges that lists the nodes of B's local expansion and builds an
@@ -1278,6 +1284,11 @@ def walk_kernel(n: ti.i32, nsb: ti.i32, nchunk: ti.i32, mcap: ti.i32, pcap: ti.i
     parallel loop (measured on Taichi 1.7.4: a loop of <= 512 iterations runs on one thread, whatever
     ``ti.loop_config``), so a loop over 128 chunks was serial; with grain = CPU_GRAIN (1024) every task
     holds one chunk and the threads share the chunks dynamically.  grain = 1 on CUDA.
+
+    ``with_pot`` (compile time): False leaves the potential column of ``asort`` at zero and compiles every
+    potential term out of the sums (:func:`_flush`), as a code that returns only accelerations does
+    (pytreegrav's ``Accel``); the accelerations are those of the full walk to round-off (the compiler
+    contracts the shared sub-expressions differently), not bit-identical to them.
     """
     end = 2 * n - 1
     tl2 = theta_l * theta_l
@@ -1389,7 +1400,7 @@ def walk_kernel(n: ti.i32, nsb: ti.i32, nchunk: ti.i32, mcap: ti.i32, pcap: ti.i
                         elif accept:
                             if nm == mcap:
                                 _flush(mbase, pbase, nm, 0, lo, hi, xs, hs, mlist, plist, pidx, slist, sidx, sub, eps2,
-                                       mode, quad, asort, cen, inv_l, a_fac, p_fac, dt)
+                                       mode, quad, asort, cen, inv_l, a_fac, p_fac, dt, with_pot)
                                 n_mult += nm * (hi - lo)
                                 nm = 0
                             _put_node(mlist, mbase + nm, cur, com, wnode, wmom, quad, cen, inv_l, inv_m, dt)
@@ -1398,7 +1409,8 @@ def walk_kernel(n: ti.i32, nsb: ti.i32, nchunk: ti.i32, mcap: ti.i32, pcap: ti.i
                         elif cnt <= leaf_size:
                             if npr + cnt > pcap:
                                 r1, r2 = _flush(mbase, pbase, 0, npr, lo, hi, xs, hs, mlist, plist, pidx, slist, sidx,
-                                                sub, eps2, mode, quad, asort, cen, inv_l, a_fac, p_fac, dt)
+                                                sub, eps2, mode, quad, asort, cen, inv_l, a_fac, p_fac, dt,
+                                                with_pot)
                                 n_soft += r1
                                 n_pair += r2
                                 npr = 0
@@ -1415,7 +1427,7 @@ def walk_kernel(n: ti.i32, nsb: ti.i32, nchunk: ti.i32, mcap: ti.i32, pcap: ti.i
                         else:
                             cur += 1
                 r1, r2 = _flush(mbase, pbase, nm, npr, lo, hi, xs, hs, mlist, plist, pidx, slist, sidx, sub, eps2,
-                                mode, quad, asort, cen, inv_l, a_fac, p_fac, dt)
+                                mode, quad, asort, cen, inv_l, a_fac, p_fac, dt, with_pot)
                 n_mult += nm * (hi - lo)
                 n_soft += r1
                 n_pair += r2
@@ -1433,7 +1445,8 @@ def local_kernel(nsb: ti.i32, nchunk: ti.i32, xs: ti.types.ndarray(), brow: ti.t
                  skip: ti.types.ndarray(), wnode: ti.types.ndarray(), wmom: ti.types.ndarray(),
                  lrow: ti.types.ndarray(), lnext: ti.types.ndarray(), lcount_s: ti.types.ndarray(),
                  lcount_b: ti.types.ndarray(), block: ti.i32, eps2: float, quad: ti.template(),
-                 asort: ti.types.ndarray(), grain: ti.template(), traceless: ti.template(), dt: ti.template()):
+                 asort: ti.types.ndarray(), grain: ti.template(), traceless: ti.template(), dt: ti.template(),
+                 with_pot: ti.template()):
     """The local expansions of a walk (:func:`walk_kernel`): per super-bucket S and per bucket B of S, the
     multipole-to-local terms of the nodes the walk put into their lists (:func:`_m2l`, summed in blocks of
     ``block`` nodes: :func:`_m2l_blocked`), then each particle of B adds B's expansion and S's, in that
@@ -1451,7 +1464,8 @@ def local_kernel(nsb: ti.i32, nchunk: ti.i32, xs: ti.types.ndarray(), brow: ti.t
     once: the walk compiled in 33 s with the M2L inlined, now in 6.4 s plus 3.7 s for this kernel (offline
     cache off; 2.1 s instead of 3.7 s at a process start with the cache; benchmarks/gravity_ab_split.py).
     ``dt``: the interactions' precision, as in the walk (:func:`_m2l`, :func:`_l2p`; with f32 the
-    expansions are summed and evaluated in the walk's units, :func:`_units`).
+    expansions are summed and evaluated in the walk's units, :func:`_units`).  ``with_pot``: as in the walk
+    (False: the L2P evaluates the acceleration only, and the expansions' potential coefficient is unused).
     """
     inv_l, inv_m, a_fac, p_fac = _units(wnode)
     for t in range(nchunk * grain):
@@ -1485,9 +1499,11 @@ def local_kernel(nsb: ti.i32, nchunk: ti.i32, xs: ti.types.ndarray(), brow: ti.t
                     lo = bfirst[g]
                     hi = lo + (skip[row] - row + 1) // 2
                     if cnt > 0:
-                        _l2p(loc, lo, hi, cen[0], cen[1], cen[2], xs, asort, inv_l, a_fac, p_fac, dt)
+                        _l2p(loc, lo, hi, cen[0], cen[1], cen[2], xs, asort, inv_l, a_fac, p_fac, dt,
+                             with_pot)
                     if ns > 0:
-                        _l2p(sloc, lo, hi, scen[0], scen[1], scen[2], xs, asort, inv_l, a_fac, p_fac, dt)
+                        _l2p(sloc, lo, hi, scen[0], scen[1], scen[2], xs, asort, inv_l, a_fac, p_fac, dt,
+                             with_pot)
 
 
 @ti.kernel
@@ -1513,3 +1529,13 @@ def scatter_kernel(n: ti.i32, ms: ti.types.ndarray(), perm: ti.types.ndarray(), 
         for blk in range(nblk):
             s += eblock[blk]
         energy[0] = 0.5 * G * s
+
+
+@ti.kernel
+def scatter_acc_kernel(n: ti.i32, perm: ti.types.ndarray(), G: float, asort: ti.types.ndarray(),
+                       acc: ti.types.ndarray()):
+    """acc in the caller's order (times G): :func:`scatter_kernel` for a walk without the potential."""
+    for i in range(n):
+        o = perm[i]
+        for d in ti.static(range(3)):
+            acc[o, d] = G * asort[i, d]
