@@ -6,10 +6,11 @@ main's ``taisph/gravity/tree.py`` (REV, default ``main``) is loaded beside this 
 both walks run on the same tree (built by this checkout: the build is main's), alternated REP times (default 7,
 the first dropped), 1 thread (THREADS).  PREC: the interaction_precision of both (default f64; REV's kernels
 take it when REV has one, i.e. has ``tree._k``); NEWPREC: this checkout's, when it differs (then this
-checkout walks a second solver built on the same particles).  One JSON line per version: min and median
-process CPU time of a walk (walk + local + scatter kernels), RMS relative force error (500 targets, as
-gravity_ab.py), the largest acceleration and potential differences against REV relative to the largest, and
-whether they are bit-identical.
+checkout walks a second solver built on the same particles).  NEWPOT=0: this checkout's walk without the
+potential (``walk(acc)``, pot=None; its potential difference is then not reported).  One JSON line per
+version: min and median process CPU time of a walk (walk + local + scatter kernels), RMS relative force
+error (500 targets, as gravity_ab.py), the largest acceleration and potential differences against REV
+relative to the largest, and whether they are bit-identical.
 """
 
 import contextlib
@@ -24,6 +25,7 @@ REV = os.environ.get("REV", "main")
 REV_OLD_LOCAL = os.environ.get("OLD_LOCAL") == "1"   # REV predates local_kernel's traceless flag
 PREC = os.environ.get("PREC", "f64")
 NEWPREC = os.environ.get("NEWPREC", PREC)
+NEWPOT = os.environ.get("NEWPOT", "1") != "0"
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from git_module import module_at  # noqa: E402
 
@@ -73,7 +75,7 @@ def main() -> None:
             acc, pot = np.zeros((n, 3)), np.zeros(n)
             c0 = time.process_time()
             if k == "new":
-                tg_new.walk(acc, pot)
+                tg_new.walk(acc, pot if NEWPOT else None)
             else:
                 _walk_old(old, tg, acc, pot)
             times[k].append(time.process_time() - c0)
@@ -86,8 +88,10 @@ def main() -> None:
         print(json.dumps({"cfg": k, "N": n, "ics": ics, "cpu_min": round(t[0], 4), "cpu_med": round(t[len(t) // 2], 4),
                           "err": float(f"{bg._rms_rel(acc[idx], a_ref):.4g}"),
                           "maxdiff_a": float(f"{np.abs(acc - a0).max() / np.abs(a0).max():.3g}"),
-                          "maxdiff_phi": float(f"{np.abs(pot - p0).max() / np.abs(p0).max():.3g}"),
-                          "identical": bool(np.array_equal(acc, a0) and np.array_equal(pot, p0)),
+                          "maxdiff_phi": (float(f"{np.abs(pot - p0).max() / np.abs(p0).max():.3g}")
+                                          if NEWPOT or k != "new" else None),
+                          "identical": bool(np.array_equal(acc, a0) and (np.array_equal(pot, p0)
+                                                                          or not NEWPOT and k == "new")),
                           "int_per_p": [round(v / n) for v in inter], "soft_per_p": round(soft / n),
                           "local": loc, "load": os.getloadavg()[0]}), flush=True)
 

@@ -5,7 +5,7 @@ while particles move little) and walks it once per bucket of particles with mono
 ``DirectGravity`` sums all pairs.  Both use either cubic-spline kernel softening (support 2 h_ij,
 h_ij = (h_i + h_j)/2, Newtonian beyond) or a Plummer length ``eps``, and both overwrite ``acc`` (N, 3) and
 ``pot`` (N,) of the first ``n`` particles (``pot=None``: the acceleration only, which the tree computes with
-7-10 % less work).  This module knows nothing about SPH: it takes positions, masses and smoothing lengths.
+3-10 % less work).  This module knows nothing about SPH: it takes positions, masses and smoothing lengths.
 """
 
 from __future__ import annotations

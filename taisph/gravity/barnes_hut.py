@@ -197,7 +197,7 @@ class TreeGravity:
         """Overwrite acc[:n] (N,3) and pot[:n] (N,) with the gravitational acceleration and potential.
 
         x (N,3), m (N,), h (N,) smoothing lengths (ignored, may be None, for ``softening="plummer"``).
-        ``pot=None``: the acceleration only, 7-10 % less work (benchmarks/README.md, "accelerations only").
+        ``pot=None``: the acceleration only, 3-10 % less CPU time (benchmarks/README.md, twelfth gravity round).
         """
         self.update(x, m, h, n)
         self.walk(acc, pot)
