@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from taisph.errors import TaisphError
 from taisph.gravity import DirectGravity, TreeGravity
@@ -66,3 +68,21 @@ def test_direct_sum_without_potential_array():
     acc2 = np.zeros_like(acc)
     d.compute(x, m, h, acc2)
     assert np.array_equal(acc2, acc) and d.potential_energy() == w
+
+
+@settings(max_examples=40, deadline=None)
+@given(n=st.integers(1, 600), seed=st.integers(0, 2**32 - 1), clump=st.floats(0.0, 0.5),
+       h_spread=st.floats(1.0, 20.0))
+def test_acceleration_only_on_random_sets(n, seed, clump, h_spread):
+    """Any particle set -- from one particle up, part of it stacked on one point, smoothing lengths spread
+    by up to 20x -- gives the full walk's accelerations without the potential, to round-off."""
+    rng = np.random.default_rng(seed)
+    x = rng.normal(size=(n, 3))
+    x[: int(clump * n)] = x[0]
+    m = rng.uniform(0.5, 2.0, n)
+    h = 0.05 * rng.uniform(1.0, h_spread, n)
+    tg = TreeGravity(600, G=1.0)
+    acc, _ = _solve(tg, x, m, h)
+    acc_only = np.zeros_like(acc)
+    tg.walk(acc_only)
+    assert np.abs(acc_only - acc).max() <= 1e-13 * max(np.abs(acc).max(), 1e-300)
