@@ -13,7 +13,9 @@ script measures the curves instead.  Both codes run a sweep of opening angles on
 given the support 2h; the particles and the exact accelerations of 500 targets from
 ``bench_gravity.tuning_particles``).  Every configuration of both codes is called once per round, the order
 reversed every other round (``bench_gravity._alternated``), after a warm-up call each.  taisph's time is
-build + walk, its other settings the defaults (theta_L = min(local_ratio x theta, THETA_L_MAX)); pytreegrav's
+build + walk of the accelerations only (``walk(acc)``, no potential: what pytreegrav's ``Accel`` returns, as
+in ``--peer`` since the seventeenth session; the fourteenth session's curves included the potential), its
+other settings the defaults (theta_L = min(local_ratio x theta, THETA_L_MAX)); pytreegrav's
 is ``Accel(method="tree", parallel=True)``, monopole.
 
 The comparison at equal accuracy: T_code(e) is the median time of the fastest configuration of that code
@@ -94,11 +96,11 @@ def sweep(n: int, ics: str, t_thetas: list[str], p_thetas: list[float], rounds: 
     for spec in t_thetas:
         th, gs, ls = _taisph_config(spec)
         tg = TreeGravity(n, theta=th, G=1.0, group_size=gs, leaf_size=ls)
-        acc, pot = np.zeros((n, 3)), np.zeros(n)
+        acc = np.zeros((n, 3))
 
-        def call(tg=tg, acc=acc, pot=pot):
+        def call(tg=tg, acc=acc):
             tg.build(x, m, h)
-            tg.walk(acc, pot)
+            tg.walk(acc)                                        # accelerations only, as pytreegrav's Accel
         call()                                                  # warm-up (compilation)
         errs[("taisph", spec)] = bg._rms_rel(acc[idx], a_ref)
         fns[("taisph", spec)] = call
@@ -154,7 +156,8 @@ def main() -> None:
             for ics in args.ics.split(",")]
     out = {"device": rt.describe(), "host": platform.processor() or platform.machine(), "threads": args.threads,
            "peer": f"pytreegrav {version('pytreegrav')}, method tree, monopole, parallel (Numba threads)",
-           "taisph": "TreeGravity defaults except theta (and group/leaf where given); time = build + walk",
+           "taisph": "TreeGravity defaults except theta (and group/leaf where given); time = build + walk, "
+                     "accelerations only",
            "ratio": "T_pytreegrav(e) / T_taisph(e), T the median time of the fastest configuration with RMS "
                     "relative force error <= e", "rows": rows}
     import bench_gravity as bg
