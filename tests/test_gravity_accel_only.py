@@ -9,15 +9,14 @@ from hypothesis import strategies as st
 
 from taisph.errors import TaisphError
 from taisph.gravity import DirectGravity, TreeGravity
-from tests.test_gravity_group import _spacing, uniform_ball
-from tests.test_gravity_tree import _random_set, _solve, plummer_sphere
+from tests.test_gravity_group import contract_particles
+from tests.test_gravity_tree import _random_set, _solve
 
 
 def _particles(ics: str, n: int, rng: np.random.Generator):
     if ics == "mixed":                       # coincident particles, a clump, h varying by 4x
         return _random_set(rng, n)
-    x = plummer_sphere(n, rng) if ics == "plummer" else uniform_ball(n, rng)
-    return x, np.full(n, 1.0 / n), np.full(n, 1.2 * _spacing(n))
+    return contract_particles(ics, n, rng)
 
 
 # The accelerations without the potential are those of the full walk to round-off: the same interactions in

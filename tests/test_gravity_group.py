@@ -24,6 +24,13 @@ def _spacing(n: int) -> float:
     return (4.0 * math.pi / 3.0 / n) ** (1.0 / 3.0)
 
 
+def contract_particles(ics: str, n: int, rng: np.random.Generator):
+    """The accuracy contract's particles: a Plummer sphere or a uniform ball, equal masses 1/n, kernel
+    softening h = 1.2 mean spacings (as benchmarks/bench_gravity.py --peer); (x, m, h)."""
+    x = plummer_sphere(n, rng) if ics == "plummer" else uniform_ball(n, rng)
+    return x, np.full(n, 1.0 / n), np.full(n, 1.2 * _spacing(n))
+
+
 # RMS relative force error of pytreegrav 1.5 (theta = 0.5, monopole, softening 2h, the same M4 kernel) on
 # exactly the particles of test_default_accuracy_vs_direct, against its own brute-force sum (measured
 # 2026-12-21): the accuracy contract of the defaults is to stay below these.
@@ -36,11 +43,8 @@ def test_default_accuracy_vs_direct(ics):
     theta = 0.5 on the same particles (PYTREEGRAV_ERR_4000; the contract of benchmarks/README.md), and the
     potential error below 2e-4.  Kernel softening, h = 1.2 spacing.  (Measured at the defaults (0.6, 48, 4):
     3.5e-4 Plummer, 7.7e-4 ball; with groups of 32, 4.3e-4 and 9.0e-4.)"""
-    rng = np.random.default_rng(3)
     n = 4000
-    x = plummer_sphere(n, rng) if ics == "plummer" else uniform_ball(n, rng)
-    m = np.full(n, 1.0 / n)
-    h = np.full(n, 1.2 * _spacing(n))
+    x, m, h = contract_particles(ics, n, np.random.default_rng(3))
     a_ref, p_ref = _solve(DirectGravity(n, G=1.0), x, m, h)
     tg = TreeGravity(n, theta=THETA, G=1.0)
     assert (tg.group_size, tg.leaf_size) == (GROUP_SIZE, LEAF_SIZE)
@@ -118,9 +122,7 @@ def test_refit_within_skin_keeps_accuracy(ics):
     fresh build (the walk tests true node boxes; only its efficiency degrades)."""
     rng = np.random.default_rng(4)
     n = 4000
-    x = plummer_sphere(n, rng) if ics == "plummer" else uniform_ball(n, rng)
-    m = np.full(n, 1.0 / n)
-    h = np.full(n, 1.2 * _spacing(n))
+    x, m, h = contract_particles(ics, n, rng)
     tg = TreeGravity(n, theta=THETA, G=1.0, rebuild_interval=8)
     _solve(tg, x, m, h)
     skin = math.sqrt(tg._skin2)

@@ -203,8 +203,8 @@ class DirectGravity:
         n, x, m, h = prepare_inputs(self.capacity, self.mode, x, m, h, n)
         acc = as_output(acc, "acc", n, 3)
         if pot is None:
-            if self._pot_scratch is None or self._pot_scratch.shape[0] < n:
-                self._pot_scratch = ti.ndarray(runtime.current().real, shape=(max(n, 1),))
+            if self._pot_scratch is None:
+                self._pot_scratch = ti.ndarray(runtime.current().real, shape=(self.capacity,))
             pot = self._pot_scratch
         pot = as_output(pot, "pot", n)
         self._energy.fill(0.0)
