@@ -20,13 +20,14 @@ from pathlib import Path
 import annotated_types as at
 import pytest
 import tomli_w
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 from pydantic import BaseModel
 
 from taisph import cli
-from taisph.config.loader import read_toml
+from taisph.config.loader import apply_overrides, read_toml
 from taisph.config.schema import Scenario
+from taisph.errors import ConfigError
 
 from .helpers import scenario
 
@@ -170,6 +171,8 @@ def _set_key(data: dict, key: str, value) -> None:
     parts = key.split(".")
     for part in parts[:-1]:
         if isinstance(node, list):
+            if not part.isdigit():
+                return   # a name below a list (an earlier draw made a table a list): nothing to set
             idx = int(part)
             if idx >= len(node) or not isinstance(node[idx], (dict, list)):
                 return   # past the end, or a scalar item (e.g. bodies = [true]): nothing to set below it
@@ -185,6 +188,21 @@ def _set_key(data: dict, key: str, value) -> None:
             node[idx] = value
     else:
         node[parts[-1]] = value
+
+
+def test_set_key_follows_tables_and_lists_and_never_raises() -> None:
+    """The generator's own helper: a key reaches into tables and list items; a key that names a field below a
+    list, runs past its end or below a scalar sets nothing (found by the slow run: an earlier draw had turned
+    ``materials`` into a list, and ``materials.rubber.library`` raised ValueError in the test itself)."""
+    data = {"materials": [], "bodies": [{"shape": {"r": 1}}, True]}
+    _set_key(data, "materials.rubber.library", "x")
+    _set_key(data, "bodies.0.shape.r", 2)
+    _set_key(data, "bodies.1.shape", 3)
+    _set_key(data, "bodies.5.shape", 3)
+    _set_key(data, "bodies.0.name.first", "a")
+    _set_key(data, "sph.kernel", "wendland")
+    assert data == {"materials": [], "bodies": [{"shape": {"r": 2}, "name": {"first": "a"}}, True],
+                    "sph": {"kernel": "wendland"}}
 
 
 @st.composite
@@ -257,6 +275,34 @@ def test_every_override_validates_or_fails_in_one_line(capsys, overrides) -> Non
 @given(raw=scenario_bytes())
 def test_every_scenario_file_validates_or_fails_in_one_line(capsys, raw) -> None:
     _property(capsys, raw, [])
+
+
+_NAMES = st.sampled_from(["a", "b", "0", "1", "-1"])
+_TOML_TREE = st.recursive(st.one_of(st.booleans(), st.integers(-3, 3), st.floats(allow_nan=False), st.text(max_size=3)),
+                          lambda inner: st.one_of(st.lists(inner, max_size=3),
+                                                  st.dictionaries(_NAMES, inner, max_size=3)),
+                          max_leaves=12)
+
+
+@settings(max_examples=300, **SETTINGS)
+@example(data={"impact": [False]}, keys=["impact.0.0"])
+@example(data={"a": [True]}, keys=["a.0.b.1"])
+@given(data=st.dictionaries(_NAMES, _TOML_TREE, max_size=4),
+       keys=st.lists(st.lists(_NAMES, min_size=1, max_size=4).map(".".join), min_size=1, max_size=3))
+def test_overrides_into_any_tables_and_lists_set_a_value_or_raise_config_error(data, keys) -> None:
+    """``apply_overrides`` on any nesting of tables, lists and scalars: each ``key=value`` either sets the
+    value where the key points or raises ConfigError (the CLI's one line), never another exception.  The slow
+    run found ``impact.0.0=false`` with ``impact = [false]`` raising TypeError (a scalar list item)."""
+    for key in keys:
+        try:
+            apply_overrides(data, [f"{key}=42"], "s.toml")
+        except ConfigError as exc:
+            assert exc.file == "s.toml" and exc.reason
+            continue
+        node = data
+        for part in key.split("."):
+            node = node[int(part)] if isinstance(node, list) else node[part]
+        assert node == 42
 
 
 @pytest.mark.slow

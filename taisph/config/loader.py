@@ -72,13 +72,13 @@ def apply_overrides(data: dict[str, Any], overrides: list[str] | None, source: s
             raise ConfigError(source, key, text, "an override key must look like table.key (no empty parts)")
         node: Any = data
         for depth, part in enumerate(parts[:-1]):
+            here = ".".join(parts[: depth + 1])
             if isinstance(node, list):
-                idx = _index(part, node, ".".join(parts[: depth + 1]), source)
-                node = node[idx]
+                node = node[_index(part, node, here, source)]
             else:
                 node = node.setdefault(part, {})
-                if not isinstance(node, (dict, list)):
-                    raise ConfigError(source, ".".join(parts[: depth + 1]), node, "is not a table")
+            if not isinstance(node, (dict, list)):     # a scalar, in a table or as a list item
+                raise ConfigError(source, here, node, "is not a table")
         last = parts[-1]
         if isinstance(node, list):
             node[_index(last, node, key, source)] = parse_value(text)
