@@ -98,6 +98,8 @@ class EvolveSettings(BaseModel):
             raise ValueError("snapshot_every_yr: must be > 0 (yr)")
         if self.realisations < 1:
             raise ValueError("realisations: must be >= 1")
+        if self.seed < 0:
+            raise ValueError("seed: must be >= 0 (seed + k seeds realisation k's numpy generator)")
         if not (0 <= self.min_remnant_fraction < 0.5):
             raise ValueError("min_remnant_fraction: must be within [0, 0.5)")
         if not self.radius_factor >= 1.0:
@@ -182,6 +184,9 @@ def load_evolve_system(path: str | Path) -> EvolveSystem:
         elif isinstance(b, dict):
             explicit[str(b.get("name"))] = {"core": None, "index": i, "water": "water_fraction" in b}
     system = system_from_dict(raw, file)
+    if not system.bodies:
+        raise ConfigError(file, "bodies", [], "taisph evolve needs at least one body besides the star "
+                                              "([[bodies]], a [disk] or a preset's)")
     if system.seed is None:  # a [disk] without a seed would differ at every load (and on --resume)
         raw["seed"] = settings.seed
         system = system_from_dict(raw, file)

@@ -4,7 +4,7 @@ A system file (units: a in au, angles in degrees, mass in kg, radius in m, densi
 
     name = "my system"
     preset = "early_disk"        # optional: start from a preset (taisph/nbody/presets/NAME.toml)
-    seed = 7                     # optional: seed of everything random (the preset's disk)
+    seed = 7                     # optional: seed of everything random (the preset's disk), an integer >= 0
     remove = ["Saturn"]          # optional: drop bodies of the preset by name
     hz = [0.95, 1.37]            # optional: habitable zone in au (default: see below)
 
@@ -26,11 +26,13 @@ A system file (units: a in au, angles in degrees, mass in kg, radius in m, densi
     water_fraction = 1e-3
 
     [disk]                       # a seeded disk of embryos (see DiskSpec); keys override the preset's
-    n = 10
+    n = 10                       # 1 to MAX_DISK_BODIES (100,000)
 
     [collision]                  # where the SPH collision happens: the orbit of a body of the system
     body = "target"              # (it is replaced by the fragments) ...
     # ... or its own heliocentric elements: a, e, inc, Omega, omega, M
+
+Semi-major axes (bodies and the disk's a_min, a_max) lie within (0, A_MAX_AU = 1e6 au].
 
 **Habitable zone.**  Without ``hz`` it is Kasting et al.'s (1993) conservative zone of the present Sun,
 0.95–1.37 au, scaled to the star's luminosity at equal stellar flux, d ∝ √(L/L_sun) (the dependence of
@@ -60,6 +62,8 @@ from taisph.nbody.units import AU, M_SUN
 PRESET_DIR = Path(__file__).with_name("presets")
 DEFAULT_HZ = (0.95, 1.37)  # au, the present Sun (Kasting, Whitmire & Reynolds 1993, conservative limits)
 DEFAULT_DENSITY = 3000.0  # kg/m^3
+A_MAX_AU = 1.0e6           # largest semi-major axis taken (au; the Oort cloud reaches ~1e5 au)
+MAX_DISK_BODIES = 100_000  # a [disk] larger than this is refused (REBOUND's direct sum is O(n^2) per step)
 TOP_LEVEL_KEYS = ("name", "preset", "seed", "remove", "hz", "star", "bodies", "disk", "collision")
 
 
@@ -113,8 +117,8 @@ class BodySpec(_Strict):
     @field_validator("a")
     @classmethod
     def _a(cls, v: float) -> float:
-        if not (v > 0 and math.isfinite(v)):
-            raise ValueError("the semi-major axis of a bound orbit must be > 0 au")
+        if not (0 < v <= A_MAX_AU):
+            raise ValueError(f"the semi-major axis of a bound orbit must be within (0, {A_MAX_AU:g}] au")
         return v
 
     @field_validator("e")
@@ -188,10 +192,24 @@ class DiskSpec(_Strict):
     def _check(self) -> DiskSpec:
         if self.n < 1:
             raise ValueError("n: a disk needs at least one body")
-        if not (0 < self.a_min < self.a_max):
-            raise ValueError(f"a_min, a_max: need 0 < a_min < a_max (got {self.a_min}, {self.a_max})")
+        if self.n > MAX_DISK_BODIES:
+            raise ValueError(f"n: at most {MAX_DISK_BODIES} bodies (the N-body run sums their gravity pair by "
+                             "pair, O(n^2) per step)")
+        if not (0 < self.a_min < self.a_max <= A_MAX_AU):
+            raise ValueError(f"a_min, a_max: need 0 < a_min < a_max <= {A_MAX_AU:g} au (got {self.a_min}, "
+                             f"{self.a_max})")
         if not (0 <= self.e_max < 1) or not (0 <= self.inc_max <= 180):
             raise ValueError("e_max must be within [0, 1) and inc_max within [0, 180] deg")
+        self.e_max += 0.0       # -0.0 -> 0.0: numpy's uniform(0, -0.0) refuses a "negative" width
+        self.inc_max += 0.0
+        masses = self.annulus_masses()
+        bad = np.flatnonzero(~(np.isfinite(masses) & (masses > 0)))
+        if bad.size:
+            k = int(bad[0])
+            lo, hi = self.edges()[k:k + 2]
+            raise ValueError(f"sigma_power: Sigma(a) = sigma_1au (a / au)^sigma_power gives annulus {k} "
+                             f"({lo:.6g}-{hi:.6g} au) a mass of {masses[k]:.3g} kg; every annulus needs a finite "
+                             "mass > 0")
         if self.sigma_1au <= 0 or self.density <= 0:
             raise ValueError("sigma_1au and density must be > 0")
         steps = [s[0] for s in self.water_steps]
@@ -201,21 +219,31 @@ class DiskSpec(_Strict):
                              "fractions within [0, 1]")
         return self
 
+    def edges(self) -> np.ndarray:
+        """The n + 1 annulus edges (au)."""
+        if self.spacing == "log":
+            return np.geomspace(self.a_min, self.a_max, self.n + 1)
+        return np.linspace(self.a_min, self.a_max, self.n + 1)
+
+    def annulus_masses(self) -> np.ndarray:
+        """M_k = int 2 pi a Sigma(a) da over annulus k = 2 pi Sigma_1 au^2 int s^(1+p) ds (s = a / au), kg;
+        inf or nan where the power overflows (the validator refuses those)."""
+        lo, hi = self.edges()[:-1], self.edges()[1:]
+        p2 = self.sigma_power + 2.0
+        with np.errstate(all="ignore"):
+            integral = (hi**p2 - lo**p2) / p2 if abs(p2) > 1e-12 else np.log(hi / lo)
+            return 2.0 * math.pi * self.sigma_1au * AU**2 * integral
+
     def bodies(self, seed: int | None) -> list[dict[str, Any]]:
         """The disk's bodies as body dicts (reproducible for a given seed)."""
         rng = np.random.default_rng(seed)
-        if self.spacing == "log":
-            edges = np.geomspace(self.a_min, self.a_max, self.n + 1)
-        else:
-            edges = np.linspace(self.a_min, self.a_max, self.n + 1)
-        p2 = self.sigma_power + 2.0
+        edges = self.edges()
+        masses = self.annulus_masses()
         out = []
         width = len(str(self.n - 1))
         for k in range(self.n):
             lo, hi = edges[k], edges[k + 1]
-            # M_annulus = int 2 pi a Sigma da = 2 pi Sigma_1 au^2 int s^(1+p) ds, s = a / au
-            integral = (hi**p2 - lo**p2) / p2 if abs(p2) > 1e-12 else math.log(hi / lo)
-            mass = 2.0 * math.pi * self.sigma_1au * AU**2 * integral
+            mass = masses[k]
             a = float(np.sqrt(lo * hi) if self.spacing == "log" else 0.5 * (lo + hi))
             wf = [f for a0, f in self.water_steps if a >= a0]
             out.append({
@@ -359,8 +387,8 @@ def _resolve(raw: dict, file: str, chain: tuple[str, ...]) -> _Merged:
         merged.presets.append(preset)
     merged.name = str(raw.get("name", merged.name or Path(file).stem))
     if "seed" in raw:
-        if not isinstance(raw["seed"], int) or isinstance(raw["seed"], bool):
-            raise ConfigError(file, "seed", raw["seed"], "the seed must be an integer")
+        if not isinstance(raw["seed"], int) or isinstance(raw["seed"], bool) or raw["seed"] < 0:
+            raise ConfigError(file, "seed", raw["seed"], "the seed must be an integer >= 0 (numpy's generators)")
         merged.seed = raw["seed"]
     for key in ("star", "disk", "collision"):
         table = raw.get(key)

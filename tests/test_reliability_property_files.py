@@ -1,0 +1,194 @@
+"""Property: the other files a user writes -- the system file of ``taisph evolve`` and of ``taisph pipeline
+--system``, and a sweep's grid file -- either load or fail with exactly one :class:`ConfigError` line that
+names the file, the key and the value; never another exception (the scenario files have their own property,
+test_reliability_property.py).
+
+The cases start from the shipped files (scenarios/evolve_embryos.toml, the presets) and change them the way
+a user's edit can: any table, list item or value replaced by a value of any type (numbers at and beyond
+their range, non-finite, huge integers, strings, booleans, nested lists and tables), deleted, or joined by
+an unknown key.  A system that loads must also give what the run does next: the loop's settings, a finite
+positive time step and the REBOUND simulation of a realisation (evolve), or the bodies' states (pipeline).
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import tempfile
+from pathlib import Path
+
+import pytest
+import tomli_w
+from hypothesis import HealthCheck, example, given, settings
+from hypothesis import strategies as st
+
+from taisph.campaign.points import read_grid
+from taisph.config.loader import read_toml
+from taisph.errors import ConfigError, TaisphError
+from taisph.evolve.loop import initial_simulation, loop_settings
+from taisph.evolve.system import load_evolve_system
+from taisph.nbody.handoff import system_bodies
+from taisph.nbody.system import PRESET_DIR, load_system
+
+from .helpers import scenario
+from .test_reliability_property import ANY_SCALAR, ANY_VALUE
+
+# a numpy warning would be a second line on stderr: every case must be refused (or computed) without one
+pytestmark = pytest.mark.filterwarnings("error::RuntimeWarning")
+
+EVOLVE_BASE = read_toml(scenario("evolve_embryos"))
+PRESETS = {p.stem: read_toml(p) for p in sorted(PRESET_DIR.glob("*.toml"))}
+SETTINGS = dict(deadline=None, suppress_health_check=[HealthCheck.too_slow], derandomize=True, database=None)
+
+NUMBERS = st.one_of(st.floats(), st.integers(-(2**64), 2**64),
+                    st.sampled_from([0, -1, 1, 0.0, -0.0, 1e-300, 1e300, -1e300, 0.5, 2, 1000, 2**63]))
+VALUES = st.one_of(NUMBERS, NUMBERS, ANY_VALUE)
+
+
+def _paths(node, prefix: tuple = ()) -> list[tuple]:
+    """Every table key and list index below ``node``, as paths from it."""
+    items = node.items() if isinstance(node, dict) else enumerate(node) if isinstance(node, list) else []
+    out = []
+    for k, v in items:
+        out.append((*prefix, k))
+        out.extend(_paths(v, (*prefix, k)))
+    return out
+
+
+@st.composite
+def edited(draw, base: dict) -> dict:
+    """``base`` with one to four edits: a value replaced, a key or list item deleted, an unknown key added."""
+    data = copy.deepcopy(base)
+    for _ in range(draw(st.integers(1, 4))):
+        paths = _paths(data)
+        if not paths:
+            break
+        path = draw(st.sampled_from(paths))
+        parent = data
+        for k in path[:-1]:
+            parent = parent[k]
+        action = draw(st.sampled_from(["set", "set", "set", "delete", "unknown"]))
+        if action == "set":
+            parent[path[-1]] = draw(VALUES)
+        elif action == "delete":
+            del parent[path[-1]]
+        elif isinstance(parent, dict):
+            parent[draw(st.sampled_from(["bogus", "Mass", "a_au", "water", "n "]))] = draw(ANY_SCALAR)
+    return data
+
+
+def _write(data: dict, tmp: str) -> Path | None:
+    path = Path(tmp) / "system.toml"
+    try:
+        path.write_text(tomli_w.dumps(data))
+    except (TypeError, ValueError):     # not representable in TOML (tomli_w refuses it): no such file exists
+        return None
+    return path
+
+
+def _one_line(exc: TaisphError) -> None:
+    assert isinstance(exc, ConfigError), (type(exc), exc)
+    assert "\n" not in str(exc), str(exc)
+
+
+@settings(max_examples=150, **SETTINGS)
+@example(data={**EVOLVE_BASE, "seed": -1})                              # numpy refused it: ValueError
+@example(data={**EVOLVE_BASE, "disk": {**EVOLVE_BASE["disk"], "n": 2**62}})   # hung building the disk
+@example(data={k: v for k, v in EVOLVE_BASE.items() if k != "disk"})        # no body: min() of nothing
+@example(data={**EVOLVE_BASE, "disk": {**EVOLVE_BASE["disk"], "e_max": -0.0}})  # numpy: high - low < 0
+@example(data={**EVOLVE_BASE, "disk": {**EVOLVE_BASE["disk"], "sigma_power": 1e4}})  # inf masses, warnings
+@given(data=edited(EVOLVE_BASE))
+def test_evolve_system_file_loads_or_fails_in_one_line(data) -> None:
+    _evolve_case(data)
+
+
+def _evolve_case(data: dict) -> None:
+    with tempfile.TemporaryDirectory() as tmp:
+        path = _write(data, tmp)
+        if path is None:
+            return
+        try:
+            es = load_evolve_system(path)
+        except TaisphError as exc:
+            _one_line(exc)
+            return
+        run = loop_settings(es)
+        assert math.isfinite(run["dt_code"]) and run["dt_code"] > 0, run["dt_code"]
+        assert math.isfinite(run["years"]) and run["years"] > 0
+        for k in (0, 1):
+            sim, inventory = initial_simulation(es, k, run["integrator"], run["dt_code"], run["radius_factor"])
+            assert sim.N == len(es.system.bodies) + 1 and set(inventory) == {b.name for b in es.system.bodies}
+
+
+@settings(max_examples=100, **SETTINGS)
+@given(name=st.sampled_from(sorted(PRESETS)), data=st.data())
+def test_system_file_loads_or_fails_in_one_line(name, data) -> None:
+    _system_case(data.draw(edited(PRESETS[name])))
+
+
+def _system_case(raw: dict) -> None:
+    with tempfile.TemporaryDirectory() as tmp:
+        path = _write(raw, tmp)
+        if path is None:
+            return
+        try:
+            spec = load_system(path)
+        except TaisphError as exc:
+            _one_line(exc)
+            return
+        star, states = system_bodies(spec)
+        for b in states:
+            assert all(math.isfinite(v) for v in (*b.x, *b.v, b.m, b.r)), b
+
+
+@pytest.mark.parametrize("disk", [{"a_max": 1.221968555828621e158},   # sqrt(lo * hi) overflowed: a warning
+                                  {"sigma_power": 1e4},                  # inf masses (and warnings)
+                                  {"n": 0}, {"n": 10**9}])
+def test_system_file_cases_found_by_the_bigger_run(disk) -> None:
+    """Each of these loaded with a traceback, a numpy warning or a hang before; now one ConfigError line
+    naming the disk's key."""
+    raw = copy.deepcopy(PRESETS["early_disk"])
+    raw["disk"].update(disk)
+    with tempfile.TemporaryDirectory() as tmp:
+        with pytest.raises(ConfigError) as exc:
+            load_system(_write(raw, tmp))
+    _one_line(exc.value)
+    assert exc.value.key.startswith("disk.") and exc.value.key.split(".")[1] in {*disk, "a_min"}, exc.value
+
+
+def test_a_disk_with_e_max_minus_zero_is_a_circular_disk() -> None:
+    """e_max = -0.0 equals 0 (it passes 0 <= e_max); numpy's uniform(0, -0.0) raised ValueError."""
+    raw = copy.deepcopy(PRESETS["early_disk"])
+    raw["disk"].update(e_max=-0.0, inc_max=-0.0)
+    with tempfile.TemporaryDirectory() as tmp:
+        spec = load_system(_write(raw, tmp))
+    disk = [b for b in spec.bodies if b.name.startswith(raw["disk"].get("name_prefix", "embryo"))]
+    assert disk and all(b.e == 0.0 and b.inc == 0.0 for b in disk)
+
+
+CELLS = st.one_of(st.text(max_size=8), st.sampled_from(["", " ", '"', '""', "1,2", "[1,2]", "#", "\x00", "é"]))
+
+
+@settings(max_examples=150, **SETTINGS)
+@given(rows=st.lists(st.lists(CELLS, max_size=4), max_size=4),
+       header=st.lists(st.sampled_from(["impact.speed", "impact.angle", "", "a..b", "x", "impact.speed "]),
+                       max_size=3))
+def test_grid_file_reads_or_fails_in_one_line(header, rows) -> None:
+    lines = [",".join(header)] + [",".join(r) for r in rows]
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "grid.csv"
+        path.write_text("\n".join(lines), encoding="utf-8", errors="surrogatepass")
+        try:
+            points = read_grid(path)
+        except TaisphError as exc:
+            _one_line(exc)
+            return
+        assert points and all(set(p.values) == set(points[0].values) for p in points)
+
+
+@pytest.mark.slow
+@settings(max_examples=600, **{**SETTINGS, "derandomize": False})
+@given(evolve=edited(EVOLVE_BASE), name=st.sampled_from(sorted(PRESETS)), data=st.data())
+def test_property_files_bigger_run(evolve, name, data) -> None:
+    _evolve_case(evolve)
+    _system_case(data.draw(edited(PRESETS[name])))
