@@ -103,7 +103,10 @@ def test_qstar_cli_bad_input_is_one_line(tmp_path, capsys):
     for argv, word in ((["qstar", str(scen), "--vary-projectile", "radius", "--range", "2,1"], "--range"),
                        (["qstar", str(scen), "--vary-projectile", "radius", "--range", "a"], "--range"),
                        (["qstar", str(scen), "--range", "1,2"], "--vary-projectile"),
-                       (["qstar", "--from-sweep", str(tmp_path)], "outcomes.csv")):
+                       (["qstar", "--from-sweep", str(tmp_path)], "outcomes.csv"),
+                       # it ran every point of the first round before each one failed on the name
+                       (["qstar", str(scen), "--vary-projectile", "radius", "--range", "1,2", "--target", "nobody",
+                         "--scheduler", "tcp://127.0.0.1:9"], "--target = 'nobody'")):
         assert main(argv + ["--out", str(tmp_path / "q")]) == 2
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and word in err[0]

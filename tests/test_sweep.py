@@ -160,6 +160,14 @@ def test_bad_grid_is_one_line_before_any_run(scenario, tmp_path, capsys):
     assert "--vary/--grid" in _bad(["sweep", str(scenario)], capsys, tmp_path)
 
 
+def test_an_unknown_target_is_refused_before_any_run(scenario, tmp_path, capsys):
+    """--target names the body whose fragments are measured: a name the scenario lacks was found only
+    after every point had run (each failed on it)."""
+    line = _bad(["sweep", str(scenario), "--vary", "impact.speed=1000,1200", "--target", "nobody",
+                 "--out", str(tmp_path / "sweep"), "--scheduler", "tcp://127.0.0.1:9"], capsys, tmp_path)
+    assert "--target = 'nobody'" in line and "no body of that name" in line
+
+
 def test_a_set_on_a_varied_key_is_refused_before_any_run(scenario, tmp_path, capsys):
     """--set on a key the points also set would be silently replaced by each point's value: refused."""
     grid = tmp_path / "grid.csv"

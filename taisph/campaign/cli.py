@@ -125,6 +125,7 @@ def _sweep_inputs(args) -> tuple[dict, list]:
     name_points(points)
     base = load_scenario(args.scenario, args.overrides)
     validate_points(args.scenario, points, args.overrides)
+    _check_target(args.target, [p.scenario for p in points])
     out = Path(args.out) if args.out else Path("runs") / f"sweep_{base.simulation.name}"
     meta = {"scenario": str(Path(args.scenario).resolve()), "overrides": list(args.overrides), "varied": keys,
             "target": args.target, "out": str(out),
@@ -132,6 +133,16 @@ def _sweep_inputs(args) -> tuple[dict, list]:
             "workers": args.workers or 2, "threads_per_worker": args.threads_per_worker or 1,
             "scheduler": args.scheduler, "arch": args.arch or "cpu"}
     return meta, points
+
+
+def _check_target(target: str | None, scenarios) -> None:
+    """``--target`` must name a body of every scenario it will be measured on (refused before any run)."""
+    if target is None:
+        return
+    for scen in scenarios:
+        names = [b.name for b in scen.bodies]
+        if target not in names:
+            raise ConfigError(None, "--target", target, f"no body of that name in the scenario; bodies: {names}")
 
 
 def cmd_sweep(args) -> int:
@@ -217,6 +228,7 @@ def cmd_qstar(args) -> int:
     if args.max_rounds < 1 or (args.per_round is not None and args.per_round < 1):
         raise ConfigError(None, "--max-rounds/--per-round", (args.max_rounds, args.per_round), "must be >= 1")
     base = load_scenario(args.scenario, args.overrides)
+    _check_target(args.target, [base])
     out = Path(args.out) if args.out else Path("runs") / f"qstar_{base.simulation.name}"
     engine = _engine(args)
     try:
