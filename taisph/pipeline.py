@@ -57,7 +57,6 @@ from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import h5py
 import numpy as np
 from pydantic import ValidationError
 
@@ -69,7 +68,7 @@ from taisph.config.pipeline import PipelineConfig
 from taisph.errors import ConfigError, RunDirError
 from taisph.io.atomic import atomic_directory, atomic_path, is_temp_file, recover_directory
 from taisph.io.conserved import ConservedLog
-from taisph.io.snapshots import list_snapshots, snapshot_index
+from taisph.io.snapshots import list_snapshots, read_snapshot_attrs, snapshot_index
 from taisph.nbody import handoff, run_nbody
 from taisph.nbody.report import report_text
 from taisph.nbody.system import PRESET_DIR, CollisionOrbit, available_presets, load_system
@@ -261,8 +260,7 @@ def _first_difference(a, b, prefix: str = "") -> tuple[str, object, object] | No
 
 
 def snapshot_time(path: Path) -> float:
-    with h5py.File(path, "r") as f:
-        return float(f.attrs["time"])
+    return float(read_snapshot_attrs(path)["time"])
 
 
 def sph_finished(run_dir: Path, end_time: float) -> bool:
@@ -394,8 +392,7 @@ def _stage_sph(scenario_path: Path, scenario: Scenario, overrides: list[str], ru
 
 def _sph_report(run_dir: Path, scenario: Scenario, extra: dict) -> dict:
     snaps = list_snapshots(run_dir)
-    with h5py.File(snaps[-1], "r") as f:
-        attrs = {k: f.attrs[k] for k in ("time", "step", "n_particles") if k in f.attrs}
+    attrs = read_snapshot_attrs(snaps[-1])
     out = {"scenario_name": scenario.simulation.name, "dim": scenario.simulation.dim,
            "n_particles": int(attrs.get("n_particles", 0)), "t_end_s": float(attrs.get("time", 0.0)),
            "steps": int(attrs.get("step", 0)), "snapshots": len(snaps),

@@ -277,6 +277,26 @@ def test_conserved_log_resume_after_crash(tmp_path: Path) -> None:
         ConservedLog.read(tmp_path / "missing.csv")
 
 
+def test_conserved_log_with_bytes_that_are_not_utf8(tmp_path: Path) -> None:
+    """A damaged block in the log (bytes that are not UTF-8) loses the rows it hits, never the run: reading
+    and resuming skip them as they skip a partial row (a resume raised UnicodeDecodeError before)."""
+    path = tmp_path / "conserved.csv"
+    log = ConservedLog(path, ["time", "step", "mass"])
+    for k in range(4):
+        log.append({"time": float(k), "step": k, "mass": 2.0})
+    raw = bytearray(path.read_bytes())
+    second = raw.index(b"\n1.0,") + 1
+    raw[second + 1] = 0xFF                       # inside the row of t = 1
+    path.write_bytes(bytes(raw))
+    np.testing.assert_array_equal(ConservedLog.read(path)["time"], [0.0, 2.0, 3.0])
+    resumed = ConservedLog(path, ["time", "step", "mass"], resume=True)
+    resumed.append({"time": 4.0, "step": 4, "mass": 2.0})
+    np.testing.assert_array_equal(ConservedLog.read(path)["time"], [0.0, 2.0, 3.0, 4.0])
+    path.write_bytes(b"\xfftime,step,mass\n0.0,0,2.0\n")    # the header itself damaged: one line
+    with pytest.raises(RunDirError, match="has columns"):
+        ConservedLog(path, ["time", "step", "mass"], resume=True)
+
+
 # ------------------------------------------------------------------ XDMF
 
 

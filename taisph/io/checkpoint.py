@@ -1,9 +1,11 @@
 """Restart checkpoints: the full particle state, bit for bit, plus the run's metadata.
 
-A checkpoint is one HDF5 file (``checkpoint.h5``) written atomically. Arrays are root datasets stored with
-their own dtype and no lossy filter (optional gzip is lossless). The metadata (time, step, dt, the RNG
-state, the output counter, the scenario text, ...) is a JSON string in the root attribute ``meta``; JSON
-keeps Python ints of any size (e.g. PCG64 states) and floats (written with ``repr``) exactly.
+A checkpoint is one HDF5 file (``checkpoint.h5``) written atomically and sealed with its SHA-256
+(:mod:`taisph.io.hdf5`: a damaged checkpoint is a :class:`RunDirError`, never a resume from wrong
+numbers). Arrays are root datasets stored with their own dtype and no lossy filter (optional gzip is
+lossless). The metadata (time, step, dt, the RNG state, the output counter, the scenario text, ...) is a
+JSON string in the root attribute ``meta``; JSON keeps Python ints of any size (e.g. PCG64 states) and
+floats (written with ``repr``) exactly.
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ import h5py
 import numpy as np
 
 from taisph.errors import RunDirError
+from taisph.io import hdf5
 from taisph.io.atomic import atomic_path
 
 CHECKPOINT_FORMAT = "taisph-checkpoint"
@@ -49,20 +52,22 @@ def write_checkpoint(
     """
     path = Path(path)
     meta_json = json.dumps(dict(meta), default=_json_default, allow_nan=True, sort_keys=True)
-    with atomic_path(path) as tmp, h5py.File(tmp, "w") as f:
-        f.attrs["format"] = CHECKPOINT_FORMAT
-        f.attrs["format_version"] = CHECKPOINT_VERSION
-        f.attrs["meta"] = meta_json
-        for name, value in arrays.items():
-            if "/" in name or not name:
-                raise ValueError(f"checkpoint array name {name!r} must be non-empty and contain no '/'")
-            arr = np.asarray(value)
-            if arr.dtype == object:
-                raise TypeError(f"checkpoint array {name!r}: object arrays cannot be stored")
-            if compression is not None and arr.ndim > 0 and arr.size > 0:
-                f.create_dataset(name, data=arr, compression=compression, shuffle=True)
-            else:
-                f.create_dataset(name, data=arr)
+    with atomic_path(path) as tmp:
+        with hdf5.create(tmp) as f:
+            f.attrs["format"] = CHECKPOINT_FORMAT
+            f.attrs["format_version"] = CHECKPOINT_VERSION
+            f.attrs["meta"] = meta_json
+            for name, value in arrays.items():
+                if "/" in name or not name:
+                    raise ValueError(f"checkpoint array name {name!r} must be non-empty and contain no '/'")
+                arr = np.asarray(value)
+                if arr.dtype == object:
+                    raise TypeError(f"checkpoint array {name!r}: object arrays cannot be stored")
+                if compression is not None and arr.ndim > 0 and arr.size > 0:
+                    f.create_dataset(name, data=arr, compression=compression, shuffle=True)
+                else:
+                    f.create_dataset(name, data=arr)
+        hdf5.seal(tmp)               # the file complete: its SHA-256 into the user block
 
 
 def read_checkpoint(path: Path | str) -> tuple[dict[str, np.ndarray], dict[str, object]]:
@@ -75,6 +80,7 @@ def read_checkpoint(path: Path | str) -> tuple[dict[str, np.ndarray], dict[str, 
     if not path.is_file():
         raise RunDirError(f"checkpoint {path} does not exist")
     try:
+        hdf5.check_seal("checkpoint", path)
         with h5py.File(path, "r") as f:
             if f.attrs.get("format") != CHECKPOINT_FORMAT or "meta" not in f.attrs:
                 raise RunDirError(f"checkpoint {path} is not a taisph checkpoint (no format/meta attributes)")
@@ -85,12 +91,12 @@ def read_checkpoint(path: Path | str) -> tuple[dict[str, np.ndarray], dict[str, 
                 )
             meta_text = f.attrs["meta"]
             arrays = {name: np.asarray(ds[()]) for name, ds in f.items() if isinstance(ds, h5py.Dataset)}
+            if isinstance(meta_text, bytes):
+                meta_text = meta_text.decode("utf-8")
     except RunDirError:
         raise
-    except (OSError, KeyError, ValueError) as exc:
+    except (OSError, KeyError, ValueError, RuntimeError, TypeError) as exc:   # h5py on a damaged unsealed file
         raise RunDirError(f"checkpoint {path} cannot be read (corrupt or not HDF5): {exc}") from exc
-    if isinstance(meta_text, bytes):
-        meta_text = meta_text.decode("utf-8")
     try:
         meta = json.loads(meta_text)
     except json.JSONDecodeError as exc:

@@ -33,9 +33,10 @@ def _format(column: str, value: float) -> str:
 
 
 def _parse_lines(path: Path) -> tuple[list[str], list[str]]:
-    """(header columns, well-formed data lines). A malformed line (partial write) is skipped."""
+    """(header columns, well-formed data lines). A malformed line (partial write, or bytes that are not
+    UTF-8: a damaged disk block) is skipped."""
     try:
-        text = path.read_text(encoding="utf-8")
+        text = path.read_bytes().decode("utf-8", errors="replace")   # U+FFFD fails the float check below
     except FileNotFoundError as exc:
         raise RunDirError(f"conserved-quantities log {path} does not exist") from exc
     lines = text.split("\n")

@@ -4,7 +4,9 @@ The layout follows the snapshot contract (``notes/snapshot_format.md``): root da
 miluphcuda where a quantity matches (``x``, ``v``, ``m``, ``rho``, ``e``, ``sml``, ``p``, ``soundspeed``,
 ``material_type``, ``deviatoric_stress``, ``damage_total``, ...), a scalar dataset ``time``, and root
 attributes (``time``, ``dim``, ``step``, ``n_particles``, ``material_names``, ...). Strings, and arrays of
-strings, are stored as variable-length UTF-8 so h5py, ParaView and miluphcuda's tools read them.
+strings, are stored as variable-length UTF-8 so h5py, ParaView and miluphcuda's tools read them. The
+file is sealed with its SHA-256 in HDF5's user block (:mod:`taisph.io.hdf5`), so a damaged snapshot fails
+:func:`read_snapshot` in one line instead of handing wrong numbers to ``taisph fragments`` or a resume.
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ import h5py
 import numpy as np
 
 from taisph.errors import RunDirError
+from taisph.io import hdf5
 from taisph.io.atomic import atomic_path, is_temp_file
 
 SNAPSHOT_DIR = "snapshots"
@@ -106,16 +109,18 @@ def write_snapshot(
         attributes.setdefault("n_particles", int(data["x"].shape[0]))
         attributes.setdefault("dim", int(data["x"].shape[1]))
 
-    with atomic_path(path) as tmp, h5py.File(tmp, "w") as f:
-        for name, arr in data.items():
-            if "/" in name:
-                raise ValueError(f"snapshot dataset name {name!r} must not contain '/'")
-            if arr.ndim > 0 and compression is not None and arr.size > 0:
-                f.create_dataset(name, data=arr, compression=compression, shuffle=True)
-            else:
-                f.create_dataset(name, data=arr)
-        for key, value in attributes.items():
-            f.attrs[key] = _attr_value(key, value)
+    with atomic_path(path) as tmp:
+        with hdf5.create(tmp) as f:
+            for name, arr in data.items():
+                if "/" in name:
+                    raise ValueError(f"snapshot dataset name {name!r} must not contain '/'")
+                if arr.ndim > 0 and compression is not None and arr.size > 0:
+                    f.create_dataset(name, data=arr, compression=compression, shuffle=True)
+                else:
+                    f.create_dataset(name, data=arr)
+            for key, value in attributes.items():
+                f.attrs[key] = _attr_value(key, value)
+        hdf5.seal(tmp)               # the file complete: its SHA-256 into the user block
     return path
 
 
@@ -142,15 +147,34 @@ def read_snapshot(path: Path | str) -> tuple[dict[str, np.ndarray], dict[str, ob
     if not path.is_file():
         raise RunDirError(f"snapshot {path} does not exist")
     try:
+        hdf5.check_seal("snapshot", path)
         with h5py.File(path, "r") as f:
             datasets = {}
             for name, item in f.items():
                 if isinstance(item, h5py.Dataset):
                     datasets[name] = np.asarray(item[()])
             attrs = {key: _decode_attr(value) for key, value in f.attrs.items()}
-    except (OSError, KeyError, ValueError) as exc:
+    except RunDirError:
+        raise
+    except (OSError, KeyError, ValueError, RuntimeError, TypeError) as exc:   # h5py on a damaged unsealed file
         raise RunDirError(f"snapshot {path} cannot be read (corrupt or not HDF5): {exc}") from exc
     return datasets, attrs
+
+
+def read_snapshot_attrs(path: Path | str) -> dict[str, object]:
+    """The root attributes of a snapshot alone (time, step, ...), checked as :func:`read_snapshot` checks
+    the whole file; RunDirError naming the path if it is missing, damaged or unreadable."""
+    path = Path(path)
+    if not path.is_file():
+        raise RunDirError(f"snapshot {path} does not exist")
+    try:
+        hdf5.check_seal("snapshot", path)
+        with h5py.File(path, "r") as f:
+            return {key: _decode_attr(value) for key, value in f.attrs.items()}
+    except RunDirError:
+        raise
+    except (OSError, KeyError, ValueError, RuntimeError, TypeError) as exc:
+        raise RunDirError(f"snapshot {path} cannot be read (corrupt or not HDF5): {exc}") from exc
 
 
 def list_snapshots(run_dir: Path | str) -> list[Path]:
@@ -177,18 +201,22 @@ def last_snapshot(run_dir: Path | str) -> Path:
 
 
 def snapshot_damage(path: Path | str) -> str | None:
-    """Why the snapshot at ``path`` cannot be used (truncated, not HDF5, no ``x``), or ``None`` if it reads.
+    """Why the snapshot at ``path`` cannot be used (damaged, truncated, not HDF5, no ``x``), or ``None``.
 
-    Opens the file and reads its metadata and the shape of ``x``: HDF5 detects a truncated file at open
-    (the stored end of file lies beyond the real one).
+    Checks the seal (:mod:`taisph.io.hdf5`: any damaged byte of a sealed file), then opens the file and
+    reads its metadata and the shape of ``x``: HDF5 detects a truncated unsealed file at open (the stored
+    end of file lies beyond the real one).
     """
     try:
+        hdf5.check_seal("snapshot", path)
         with h5py.File(path, "r") as f:
             if "x" not in f or not isinstance(f["x"], h5py.Dataset):
                 return "it has no dataset 'x'"
             f["x"].shape  # noqa: B018 - reads the dataset header
             dict(f.attrs)
-    except (OSError, KeyError, ValueError, RuntimeError) as exc:
+    except RunDirError as exc:           # the seal: "snapshot PATH is damaged: WHY" -> "WHY"
+        return str(exc).removeprefix(f"snapshot {path} ").removeprefix("is damaged: ")
+    except (OSError, KeyError, ValueError, RuntimeError, TypeError) as exc:
         return f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else 'unreadable'}"
     return None
 

@@ -26,13 +26,11 @@ import json
 import time
 from pathlib import Path
 
-import h5py
-
 from taisph.config import Scenario, load_scenario
 from taisph.config.loader import read_toml, validate_scenario
 from taisph.errors import RunDirError
 from taisph.io.atomic import atomic_write_text
-from taisph.io.snapshots import list_snapshots
+from taisph.io.snapshots import list_snapshots, read_snapshot_attrs
 from taisph.run import Runner
 
 SUMMARY = "task.json"
@@ -68,8 +66,7 @@ def last_snapshot_time(run_dir: Path) -> float | None:
         return None
     if not snaps:
         return None
-    with h5py.File(snaps[-1], "r") as f:
-        return float(f.attrs["time"])
+    return float(read_snapshot_attrs(snaps[-1])["time"])
 
 
 def run_scenario(scenario_path: str | Path, run_dir: str | Path, overrides: list[str] | None = None, *,
