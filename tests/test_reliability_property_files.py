@@ -143,7 +143,8 @@ def _system_case(raw: dict) -> None:
 
 @pytest.mark.parametrize("disk", [{"a_max": 1.221968555828621e158},   # sqrt(lo * hi) overflowed: a warning
                                   {"sigma_power": 1e4},                  # inf masses (and warnings)
-                                  {"n": 0}, {"n": 10**9}])
+                                  {"n": 0}, {"n": 10**9},
+                                  {"sigma_1au": 0.0}])                    # named, not as an annulus mass
 def test_system_file_cases_found_by_the_bigger_run(disk) -> None:
     """Each of these loaded with a traceback, a numpy warning or a hang before; now one ConfigError line
     naming the disk's key."""

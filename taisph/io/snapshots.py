@@ -137,44 +137,41 @@ def _decode_attr(value: object) -> object:
     return value
 
 
-def read_snapshot(path: Path | str) -> tuple[dict[str, np.ndarray], dict[str, object]]:
-    """Read a snapshot: (datasets, attributes). Scalar datasets come back as 0-d arrays, string
-    attributes as ``str`` and string arrays as numpy arrays of ``str``.
-
-    Raises :class:`taisph.errors.RunDirError` naming the path if the file is missing or unreadable.
-    """
+def _read_checked(path: Path | str, read):
+    """``read(f)`` on the snapshot at ``path`` opened with h5py once its seal checks out; a missing, damaged
+    or unreadable file is a RunDirError naming the path."""
     path = Path(path)
     if not path.is_file():
         raise RunDirError(f"snapshot {path} does not exist")
     try:
         hdf5.check_seal("snapshot", path)
         with h5py.File(path, "r") as f:
-            datasets = {}
-            for name, item in f.items():
-                if isinstance(item, h5py.Dataset):
-                    datasets[name] = np.asarray(item[()])
-            attrs = {key: _decode_attr(value) for key, value in f.attrs.items()}
+            return read(f)
     except RunDirError:
         raise
     except (OSError, KeyError, ValueError, RuntimeError, TypeError) as exc:   # h5py on a damaged unsealed file
         raise RunDirError(f"snapshot {path} cannot be read (corrupt or not HDF5): {exc}") from exc
-    return datasets, attrs
+
+
+def _attrs(f: h5py.File) -> dict[str, object]:
+    return {key: _decode_attr(value) for key, value in f.attrs.items()}
+
+
+def read_snapshot(path: Path | str) -> tuple[dict[str, np.ndarray], dict[str, object]]:
+    """Read a snapshot: (datasets, attributes). Scalar datasets come back as 0-d arrays, string
+    attributes as ``str`` and string arrays as numpy arrays of ``str``.
+
+    Raises :class:`taisph.errors.RunDirError` naming the path if the file is missing, damaged (its seal,
+    :mod:`taisph.io.hdf5`) or unreadable.
+    """
+    return _read_checked(path, lambda f: ({name: np.asarray(item[()]) for name, item in f.items()
+                                           if isinstance(item, h5py.Dataset)}, _attrs(f)))
 
 
 def read_snapshot_attrs(path: Path | str) -> dict[str, object]:
     """The root attributes of a snapshot alone (time, step, ...), checked as :func:`read_snapshot` checks
-    the whole file; RunDirError naming the path if it is missing, damaged or unreadable."""
-    path = Path(path)
-    if not path.is_file():
-        raise RunDirError(f"snapshot {path} does not exist")
-    try:
-        hdf5.check_seal("snapshot", path)
-        with h5py.File(path, "r") as f:
-            return {key: _decode_attr(value) for key, value in f.attrs.items()}
-    except RunDirError:
-        raise
-    except (OSError, KeyError, ValueError, RuntimeError, TypeError) as exc:
-        raise RunDirError(f"snapshot {path} cannot be read (corrupt or not HDF5): {exc}") from exc
+    the whole file."""
+    return _read_checked(path, _attrs)
 
 
 def list_snapshots(run_dir: Path | str) -> list[Path]:

@@ -202,6 +202,10 @@ class DiskSpec(_Strict):
             raise ValueError("e_max must be within [0, 1) and inc_max within [0, 180] deg")
         self.e_max += 0.0       # -0.0 -> 0.0: numpy's uniform(0, -0.0) refuses a "negative" width
         self.inc_max += 0.0
+        if not self.sigma_1au > 0:
+            raise ValueError("sigma_1au: the surface density at 1 au must be > 0 (kg/m^2)")
+        if not self.density > 0:
+            raise ValueError("density: must be > 0 (kg/m^3)")
         masses = self.annulus_masses()
         bad = np.flatnonzero(~(np.isfinite(masses) & (masses > 0)))
         if bad.size:
@@ -210,8 +214,6 @@ class DiskSpec(_Strict):
             raise ValueError(f"sigma_power: Sigma(a) = sigma_1au (a / au)^sigma_power gives annulus {k} "
                              f"({lo:.6g}-{hi:.6g} au) a mass of {masses[k]:.3g} kg; every annulus needs a finite "
                              "mass > 0")
-        if self.sigma_1au <= 0 or self.density <= 0:
-            raise ValueError("sigma_1au and density must be > 0")
         steps = [s[0] for s in self.water_steps]
         fractions_ok = all(0 <= f <= 1 for _, f in self.water_steps)
         if not self.water_steps or steps != sorted(steps) or not fractions_ok:
@@ -228,7 +230,8 @@ class DiskSpec(_Strict):
     def annulus_masses(self) -> np.ndarray:
         """M_k = int 2 pi a Sigma(a) da over annulus k = 2 pi Sigma_1 au^2 int s^(1+p) ds (s = a / au), kg;
         inf or nan where the power overflows (the validator refuses those)."""
-        lo, hi = self.edges()[:-1], self.edges()[1:]
+        edges = self.edges()
+        lo, hi = edges[:-1], edges[1:]
         p2 = self.sigma_power + 2.0
         with np.errstate(all="ignore"):
             integral = (hi**p2 - lo**p2) / p2 if abs(p2) > 1e-12 else np.log(hi / lo)
