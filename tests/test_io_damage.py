@@ -62,27 +62,25 @@ def test_undamaged_files_read_back_exactly(written) -> None:
     assert attrs["step"] == 3 and list(attrs["material_names"]) == ["basalt", "ice"]
 
 
-@settings(max_examples=400, **SETTINGS)
-@given(pos=st.integers(0, 2**31), mask=st.integers(1, 255))
-def test_a_damaged_checkpoint_is_refused_or_reads_exactly(written, pos, mask) -> None:
-    with tempfile.TemporaryDirectory() as tmp:
-        try:
-            arrays, meta = read_checkpoint(_damaged(written["checkpoint"], pos, mask, tmp))
-        except RunDirError as exc:
-            assert "\n" not in str(exc) and "damaged.h5" in str(exc)
-            return
-    assert _same(arrays, ARRAYS) and meta == META
+def _checkpoint_exact(written, path: Path) -> bool:
+    arrays, meta = read_checkpoint(path)
+    return _same(arrays, ARRAYS) and meta == META
 
 
-@settings(max_examples=400, **SETTINGS)
-@given(pos=st.integers(0, 2**31), mask=st.integers(1, 255))
-def test_a_damaged_snapshot_is_refused_or_reads_exactly(written, pos, mask) -> None:
-    with tempfile.TemporaryDirectory() as tmp:
-        try:
-            fields, attrs = read_snapshot(_damaged(written["snapshot"], pos, mask, tmp))
-        except RunDirError as exc:
-            assert "\n" not in str(exc) and "damaged.h5" in str(exc)
-            return
-    assert _same({k: v for k, v in fields.items() if k != "time"}, FIELDS)
+def _snapshot_exact(written, path: Path) -> bool:
+    fields, attrs = read_snapshot(path)
     want = written["snapshot_attrs"]
-    assert set(attrs) == set(want) and all(str(attrs[k]) == str(want[k]) for k in want)
+    return (_same({k: v for k, v in fields.items() if k != "time"}, FIELDS) and set(attrs) == set(want)
+            and all(str(attrs[k]) == str(want[k]) for k in want))
+
+
+@pytest.mark.parametrize("kind, reads_exactly", [("checkpoint", _checkpoint_exact), ("snapshot", _snapshot_exact)])
+@settings(max_examples=400, **SETTINGS)
+@given(pos=st.integers(0, 2**31), mask=st.integers(1, 255))
+def test_a_damaged_file_is_refused_or_reads_exactly(written, kind, reads_exactly, pos, mask) -> None:
+    with tempfile.TemporaryDirectory() as tmp:
+        path = _damaged(written[kind], pos, mask, tmp)
+        try:
+            assert reads_exactly(written, path)
+        except RunDirError as exc:
+            assert "\n" not in str(exc) and "damaged.h5" in str(exc)

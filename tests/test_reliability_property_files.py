@@ -102,16 +102,23 @@ def test_evolve_system_file_loads_or_fails_in_one_line(data) -> None:
     _evolve_case(data)
 
 
-def _evolve_case(data: dict) -> None:
+def _loaded(raw: dict, loader):
+    """``loader(file)`` on ``raw`` written as TOML, or None where it refused it (in one line, checked) or TOML
+    cannot hold it."""
     with tempfile.TemporaryDirectory() as tmp:
-        path = _write(data, tmp)
+        path = _write(raw, tmp)
         if path is None:
-            return
+            return None
         try:
-            es = load_evolve_system(path)
+            return loader(path)
         except TaisphError as exc:
             _one_line(exc)
-            return
+            return None
+
+
+def _evolve_case(data: dict) -> None:
+    es = _loaded(data, load_evolve_system)
+    if es is not None:
         run = loop_settings(es)
         assert math.isfinite(run["dt_code"]) and run["dt_code"] > 0, run["dt_code"]
         assert math.isfinite(run["years"]) and run["years"] > 0
@@ -127,15 +134,8 @@ def test_system_file_loads_or_fails_in_one_line(name, data) -> None:
 
 
 def _system_case(raw: dict) -> None:
-    with tempfile.TemporaryDirectory() as tmp:
-        path = _write(raw, tmp)
-        if path is None:
-            return
-        try:
-            spec = load_system(path)
-        except TaisphError as exc:
-            _one_line(exc)
-            return
+    spec = _loaded(raw, load_system)
+    if spec is not None:
         star, states = system_bodies(spec)
         for b in states:
             assert all(math.isfinite(v) for v in (*b.x, *b.v, b.m, b.r)), b
