@@ -144,17 +144,19 @@ def _system_case(raw: dict) -> None:
 @pytest.mark.parametrize("disk", [{"a_max": 1.221968555828621e158},   # sqrt(lo * hi) overflowed: a warning
                                   {"sigma_power": 1e4},                  # inf masses (and warnings)
                                   {"n": 0}, {"n": 10**9},
-                                  {"sigma_1au": 0.0}])                    # named, not as an annulus mass
+                                  {"sigma_1au": 0.0},                     # named, not as an annulus mass
+                                  {"density": 1e-300}])                   # radius inf (seed 34 of the slow run)
 def test_system_file_cases_found_by_the_bigger_run(disk) -> None:
-    """Each of these loaded with a traceback, a numpy warning or a hang before; now one ConfigError line
-    naming the disk's key."""
+    """Each of these loaded with a traceback, a numpy warning, a hang or an infinite radius before; now one
+    ConfigError line naming the disk's key."""
     raw = copy.deepcopy(PRESETS["early_disk"])
     raw["disk"].update(disk)
     with tempfile.TemporaryDirectory() as tmp:
         with pytest.raises(ConfigError) as exc:
             load_system(_write(raw, tmp))
     _one_line(exc.value)
-    assert exc.value.key.startswith("disk.") and exc.value.key.split(".")[1] in {*disk, "a_min"}, exc.value
+    key = exc.value.key                         # disk.KEY, or "disk -> BODY.KEY" where a body's check refuses it
+    assert key.startswith("disk") and key.rsplit(".", 1)[-1] in {*disk, "a_min"}, exc.value
 
 
 def test_a_disk_with_e_max_minus_zero_is_a_circular_disk() -> None:

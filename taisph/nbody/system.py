@@ -162,6 +162,9 @@ class BodySpec(_Strict):
             if self.mass <= 0:
                 raise ValueError("a massless body needs an explicit radius (m)")
             self.radius = (3.0 * self.mass / (4.0 * math.pi * self.density)) ** (1.0 / 3.0)
+            if not math.isfinite(self.radius):   # a density so small that m / rho overflows
+                raise ValueError(f"density: {self.density:g} kg/m^3 gives this body of {self.mass:g} kg an "
+                                 "infinite radius; give a larger density or the radius (m)")
         return self
 
     @property
