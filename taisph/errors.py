@@ -12,8 +12,15 @@ class ConfigError(TaisphError, ValueError):
 
     def __init__(self, file: str | None, key: str, value: object, reason: str) -> None:
         self.file, self.key, self.value, self.reason = file, key, value, reason
-        where = f"{file}: " if file else ""
-        super().__init__(f"{where}{key} = {value!r}: {reason}")
+        where = f"{_printable(file)}: " if file else ""
+        super().__init__(f"{where}{_printable(key)} = {value!r}: {reason}")
+
+
+def _printable(text: object) -> str:
+    """``text`` with its control characters escaped as repr() writes them: a key a user wrote as "\n" (TOML
+    allows any quoted key) shows as \n, on the error's one line."""
+    s = str(text)
+    return s if s.isprintable() else "".join(c if c.isprintable() else repr(c)[1:-1] for c in s)
 
 
 class MaterialError(TaisphError):

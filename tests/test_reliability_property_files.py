@@ -97,6 +97,7 @@ def _one_line(exc: TaisphError) -> None:
 @example(data={k: v for k, v in EVOLVE_BASE.items() if k != "disk"})        # no body: min() of nothing
 @example(data={**EVOLVE_BASE, "disk": {**EVOLVE_BASE["disk"], "e_max": -0.0}})  # numpy: high - low < 0
 @example(data={**EVOLVE_BASE, "disk": {**EVOLVE_BASE["disk"], "sigma_power": 1e4}})  # inf masses, warnings
+@example(data={**EVOLVE_BASE, "evolve": {**EVOLVE_BASE["evolve"], "\n": False}})  # a key "\n": two lines
 @given(data=edited(EVOLVE_BASE))
 def test_evolve_system_file_loads_or_fails_in_one_line(data) -> None:
     _evolve_case(data)
