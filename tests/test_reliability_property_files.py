@@ -98,6 +98,7 @@ def _one_line(exc: TaisphError) -> None:
 @example(data={**EVOLVE_BASE, "disk": {**EVOLVE_BASE["disk"], "e_max": -0.0}})  # numpy: high - low < 0
 @example(data={**EVOLVE_BASE, "disk": {**EVOLVE_BASE["disk"], "sigma_power": 1e4}})  # inf masses, warnings
 @example(data={**EVOLVE_BASE, "evolve": {**EVOLVE_BASE["evolve"], "\n": False}})  # a key "\n": two lines
+@example(data={**EVOLVE_BASE, "star": {**EVOLVE_BASE["star"], "mass": 1e-300}})  # 0 M_sun: ZeroDivisionError
 @given(data=edited(EVOLVE_BASE))
 def test_evolve_system_file_loads_or_fails_in_one_line(data) -> None:
     _evolve_case(data)

@@ -63,6 +63,7 @@ PRESET_DIR = Path(__file__).with_name("presets")
 DEFAULT_HZ = (0.95, 1.37)  # au, the present Sun (Kasting, Whitmire & Reynolds 1993, conservative limits)
 DEFAULT_DENSITY = 3000.0  # kg/m^3
 A_MAX_AU = 1.0e6           # largest semi-major axis taken (au; the Oort cloud reaches ~1e5 au)
+STAR_MASS_RANGE = (1.0e20, 1.0e33)  # kg: from a 100-km asteroid to ~500 M_sun (a star of 1e-300 kg is 0 M_sun)
 MAX_DISK_BODIES = 100_000  # a [disk] larger than this is refused (REBOUND's direct sum is O(n^2) per step)
 TOP_LEVEL_KEYS = ("name", "preset", "seed", "remove", "hz", "star", "bodies", "disk", "collision")
 
@@ -88,10 +89,18 @@ class StarSpec(_Strict):
             raise ValueError("must be a positive finite number (mass in kg, radius in m, luminosity in L_sun)")
         return v
 
+    @field_validator("mass")
+    @classmethod
+    def _mass_range(cls, v: float) -> float:
+        if not (STAR_MASS_RANGE[0] <= v <= STAR_MASS_RANGE[1]):
+            raise ValueError(f"the central body's mass must be within [{STAR_MASS_RANGE[0]:g}, "
+                             f"{STAR_MASS_RANGE[1]:g}] kg (the N-body run counts masses in solar masses)")
+        return v
+
 
 def _check_elements(a: float | None, e: float | None, inc: float | None) -> None:
-    if a is not None and not (a > 0 and math.isfinite(a)):
-        raise ValueError("a: the semi-major axis of a bound orbit must be > 0 au")
+    if a is not None and not (0 < a <= A_MAX_AU):
+        raise ValueError(f"a: the semi-major axis of a bound orbit must be within (0, {A_MAX_AU:g}] au")
     if e is not None and not (0 <= e < 1):
         raise ValueError("e: a bound orbit needs 0 <= e < 1")
     if inc is not None and not (0 <= inc <= 180):
