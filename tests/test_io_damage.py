@@ -1,8 +1,8 @@
 """Property: a snapshot or checkpoint with any byte damaged either reads exactly as written or fails with
 one RunDirError naming the file -- never wrong numbers, a missing dataset or another exception.
 
-Before the checksums (taisph.io.hdf5), a flipped byte anywhere in a small file was read back silently
-wrong in 5 % (checkpoint) to 21 % (snapshot) of the cases and raised h5py's RuntimeError in 3-6 %;
+Before the seal (taisph.io.hdf5), a flipped byte anywhere in a small file was read back silently wrong in
+12 % (checkpoint) to 21 % (snapshot) of the cases and raised h5py's RuntimeError in 5-6 %;
 with the seal (SHA-256 in the user block, checked before HDF5 opens the file) none; unsealed, HDF5
 itself crashed (a segmentation fault) on one of this test's cases."""
 
