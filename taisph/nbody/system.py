@@ -32,7 +32,8 @@ A system file (units: a in au, angles in degrees, mass in kg, radius in m, densi
     body = "target"              # (it is replaced by the fragments) ...
     # ... or its own heliocentric elements: a, e, inc, Omega, omega, M
 
-Semi-major axes (bodies and the disk's a_min, a_max) lie within (0, A_MAX_AU = 1e6 au].
+Semi-major axes (bodies and the disk's a_min, a_max) lie within (0, A_MAX_AU = 1e6 au]; the star's mass
+within STAR_MASS_RANGE = [1e20, 1e33] kg.
 
 **Habitable zone.**  Without ``hz`` it is Kasting et al.'s (1993) conservative zone of the present Sun,
 0.95–1.37 au, scaled to the star's luminosity at equal stellar flux, d ∝ √(L/L_sun) (the dependence of
