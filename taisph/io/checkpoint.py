@@ -19,7 +19,6 @@ import numpy as np
 
 from taisph.errors import RunDirError
 from taisph.io import hdf5
-from taisph.io.atomic import atomic_path
 
 CHECKPOINT_FORMAT = "taisph-checkpoint"
 CHECKPOINT_VERSION = 1
@@ -52,22 +51,20 @@ def write_checkpoint(
     """
     path = Path(path)
     meta_json = json.dumps(dict(meta), default=_json_default, allow_nan=True, sort_keys=True)
-    with atomic_path(path) as tmp:
-        with hdf5.create(tmp) as f:
-            f.attrs["format"] = CHECKPOINT_FORMAT
-            f.attrs["format_version"] = CHECKPOINT_VERSION
-            f.attrs["meta"] = meta_json
-            for name, value in arrays.items():
-                if "/" in name or not name:
-                    raise ValueError(f"checkpoint array name {name!r} must be non-empty and contain no '/'")
-                arr = np.asarray(value)
-                if arr.dtype == object:
-                    raise TypeError(f"checkpoint array {name!r}: object arrays cannot be stored")
-                if compression is not None and arr.ndim > 0 and arr.size > 0:
-                    f.create_dataset(name, data=arr, compression=compression, shuffle=True)
-                else:
-                    f.create_dataset(name, data=arr)
-        hdf5.seal(tmp)               # the file complete: its SHA-256 into the user block
+    with hdf5.write_sealed(path) as f:
+        f.attrs["format"] = CHECKPOINT_FORMAT
+        f.attrs["format_version"] = CHECKPOINT_VERSION
+        f.attrs["meta"] = meta_json
+        for name, value in arrays.items():
+            if "/" in name or not name:
+                raise ValueError(f"checkpoint array name {name!r} must be non-empty and contain no '/'")
+            arr = np.asarray(value)
+            if arr.dtype == object:
+                raise TypeError(f"checkpoint array {name!r}: object arrays cannot be stored")
+            if compression is not None and arr.ndim > 0 and arr.size > 0:
+                f.create_dataset(name, data=arr, compression=compression, shuffle=True)
+            else:
+                f.create_dataset(name, data=arr)
 
 
 def read_checkpoint(path: Path | str) -> tuple[dict[str, np.ndarray], dict[str, object]]:

@@ -16,11 +16,14 @@ before.  Cost: one hashing pass over the file (~1.3 GB/s here) at each write and
 from __future__ import annotations
 
 import hashlib
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import h5py
 
 from taisph.errors import RunDirError
+from taisph.io.atomic import atomic_path
 
 USERBLOCK = 512                         # bytes; HDF5 wants a power of two >= 512
 MAGIC = b"taisph sha256 "               # then 64 hex digits and a newline; the rest of the block is zeros
@@ -30,6 +33,16 @@ HDF5_SIGNATURE = b"\x89HDF\r\n\x1a\n"   # the first bytes of an HDF5 file withou
 def create(path: Path | str) -> h5py.File:
     """A new HDF5 file (mode "w") with the user block :func:`seal` fills once the file is closed."""
     return h5py.File(path, "w", userblock_size=USERBLOCK)
+
+
+@contextmanager
+def write_sealed(path: Path | str) -> Iterator[h5py.File]:
+    """An HDF5 file written atomically at ``path`` (:func:`taisph.io.atomic.atomic_path`) and sealed once the
+    body of the ``with`` is done; if the body raises, nothing is written."""
+    with atomic_path(Path(path)) as tmp:
+        with create(tmp) as f:
+            yield f
+        seal(tmp)
 
 
 def _digest(fh) -> str:

@@ -21,7 +21,7 @@ import numpy as np
 
 from taisph.errors import RunDirError
 from taisph.io import hdf5
-from taisph.io.atomic import atomic_path, is_temp_file
+from taisph.io.atomic import is_temp_file
 
 SNAPSHOT_DIR = "snapshots"
 #: damaged snapshots are moved here (``snapshots/damaged/``), out of the run's listing, kept for inspection
@@ -109,18 +109,16 @@ def write_snapshot(
         attributes.setdefault("n_particles", int(data["x"].shape[0]))
         attributes.setdefault("dim", int(data["x"].shape[1]))
 
-    with atomic_path(path) as tmp:
-        with hdf5.create(tmp) as f:
-            for name, arr in data.items():
-                if "/" in name:
-                    raise ValueError(f"snapshot dataset name {name!r} must not contain '/'")
-                if arr.ndim > 0 and compression is not None and arr.size > 0:
-                    f.create_dataset(name, data=arr, compression=compression, shuffle=True)
-                else:
-                    f.create_dataset(name, data=arr)
-            for key, value in attributes.items():
-                f.attrs[key] = _attr_value(key, value)
-        hdf5.seal(tmp)               # the file complete: its SHA-256 into the user block
+    with hdf5.write_sealed(path) as f:
+        for name, arr in data.items():
+            if "/" in name:
+                raise ValueError(f"snapshot dataset name {name!r} must not contain '/'")
+            if arr.ndim > 0 and compression is not None and arr.size > 0:
+                f.create_dataset(name, data=arr, compression=compression, shuffle=True)
+            else:
+                f.create_dataset(name, data=arr)
+        for key, value in attributes.items():
+            f.attrs[key] = _attr_value(key, value)
     return path
 
 
@@ -200,22 +198,22 @@ def last_snapshot(run_dir: Path | str) -> Path:
 def snapshot_damage(path: Path | str) -> str | None:
     """Why the snapshot at ``path`` cannot be used (damaged, truncated, not HDF5, no ``x``), or ``None``.
 
-    Checks the seal (:mod:`taisph.io.hdf5`: any damaged byte of a sealed file), then opens the file and
-    reads its metadata and the shape of ``x``: HDF5 detects a truncated unsealed file at open (the stored
-    end of file lies beyond the real one).
+    The checks of :func:`read_snapshot` (the seal, :mod:`taisph.io.hdf5`: any damaged byte of a sealed
+    file, which costs one hashing pass over the file), then its metadata and the shape of ``x``: HDF5
+    detects a truncated unsealed file at open (the stored end of file lies beyond the real one).
     """
+    def usable(f: h5py.File) -> str | None:
+        if "x" not in f or not isinstance(f["x"], h5py.Dataset):
+            return "it has no dataset 'x'"
+        f["x"].shape  # noqa: B018 - reads the dataset header
+        dict(f.attrs)
+        return None
+
     try:
-        hdf5.check_seal("snapshot", path)
-        with h5py.File(path, "r") as f:
-            if "x" not in f or not isinstance(f["x"], h5py.Dataset):
-                return "it has no dataset 'x'"
-            f["x"].shape  # noqa: B018 - reads the dataset header
-            dict(f.attrs)
-    except RunDirError as exc:           # the seal: "snapshot PATH is damaged: WHY" -> "WHY"
-        return str(exc).removeprefix(f"snapshot {path} ").removeprefix("is damaged: ")
-    except (OSError, KeyError, ValueError, RuntimeError, TypeError) as exc:
-        return f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else 'unreadable'}"
-    return None
+        return _read_checked(path, usable)
+    except RunDirError as exc:           # "snapshot PATH is damaged: WHY" -> "WHY", on one line
+        why = str(exc).removeprefix(f"snapshot {path} ").removeprefix("is damaged: ")
+        return why.splitlines()[0] if why else "unreadable"
 
 
 def move_damaged_snapshots(run_dir: Path | str) -> list[tuple[Path, Path, str]]:
