@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import argparse
 import functools
-import json
 import os
 import time
 from pathlib import Path
@@ -26,6 +25,12 @@ from rich.table import Table
 from taisph.errors import ConfigError, RunDirError
 from taisph.evolve.system import OUTCOME_MODELS, SPH_ISOLATIONS, load_evolve_system
 from taisph.io.atomic import atomic_write_text
+from taisph.io.json_seal import file_digest, read_sealed_json, write_sealed_json
+
+#: the keys of ``evolve.json`` a resume reads, and those older runs may lack
+META_KEYS = ("system", "outcome", "models", "realisations", "years", "settings", "scheduler", "arch", "workers",
+             "threads_per_worker", "collisions_dir")
+META_OPTIONAL = ("system_file", "sph_isolation", "system_sha256")
 
 # The loop, its report and the Dask engine (taichi, rebound, matplotlib, dask) are imported inside
 # cmd_evolve, as taisph/cli.py does for its commands: ``taisph --version`` and the other commands do not
@@ -115,6 +120,14 @@ def _check_args(args) -> None:
         raise ConfigError(None, "--years", args.years, "must be > 0 (yr)")
 
 
+def _print_notes(console, runs, printed: dict[str, int]) -> None:
+    """Print each system's notes (what a resume or the report found damaged) not in ``printed`` yet."""
+    for r in runs:
+        for note in r.notes[printed.get(r.label, 0):]:
+            console.print(f"taisph: {note}", markup=False)
+        printed[r.label] = len(r.notes)
+
+
 def cmd_evolve(args) -> int:
     from rich.console import Console
     from rich.live import Live
@@ -128,8 +141,12 @@ def cmd_evolve(args) -> int:
         meta_path = out / "evolve.json"
         if not meta_path.is_file():
             raise RunDirError(f"{out}: not an evolve run directory (no evolve.json)")
-        meta = json.loads(meta_path.read_text())
-        es = load_evolve_system(out / "system.toml")
+        meta = read_sealed_json("evolve run settings", meta_path, META_KEYS, META_OPTIONAL)
+        system_toml = out / "system.toml"
+        if "system_sha256" in meta and system_toml.is_file() and file_digest(system_toml) != meta["system_sha256"]:
+            raise RunDirError(f"{system_toml} is damaged or was edited: it is not the system the run started with "
+                              f"(its SHA-256 is not the one in {meta_path.name})")
+        es = load_evolve_system(system_toml)
         resume = True
     else:
         if not args.system:
@@ -170,8 +187,11 @@ def cmd_evolve(args) -> int:
         if not resume:
             out.mkdir(parents=True, exist_ok=True)
             atomic_write_text(out / "system.toml", es.raw_text)
-            atomic_write_text(out / "evolve.json", json.dumps(meta, indent=1))
+            meta["system_sha256"] = file_digest(out / "system.toml")
+            write_sealed_json(out / "evolve.json", meta, indent=1)
         runs = make_systems(es, out, meta["models"], meta["realisations"], meta["settings"], resume)
+        printed: dict[str, int] = {}
+        _print_notes(console, runs, printed)
         dashboard = engine.dashboard_link if engine is not None else None
         if engine is not None:
             for note in engine.notes:
@@ -193,6 +213,7 @@ def cmd_evolve(args) -> int:
                                                             "years")} | {"wall_s": time.perf_counter() - t0})
     write_report(out, report)
     files = plot_all(runs, report, out)
+    _print_notes(console, runs, printed)
     print(open(out / "report.txt").read())
     print(f"run directory: {out}")
     for f in files:

@@ -18,7 +18,11 @@ Files of a system (``RUN_DIR/<model>/r<k>/``):
   k * ``snapshot_every_yr`` and right after every collision; ``snapshots/NNNNN.json`` beside it holds the
   Python side of the state (particle names in order, water and core mass per body, the budgets, the
   number of finished collisions, the orbits of that moment). Both are written atomically
-  (:mod:`taisph.io.atomic`), the ``.bin`` first: a snapshot counts only once its ``.json`` exists.
+  (:mod:`taisph.io.atomic`), the ``.bin`` first: a snapshot counts only once its ``.json`` exists. The
+  ``.json`` is sealed (:mod:`taisph.io.json_seal`) and holds the SHA-256 of its ``.bin`` and of the
+  ledger's entries up to it, so a resume never hands a damaged file to REBOUND (which reads a truncated
+  archive with a traceback and random bytes with a segmentation fault) nor continues from wrong numbers:
+  it falls back to the last snapshot that passes, moving the later ones into ``snapshots/damaged/``.
 * ``collisions.json`` — the collision ledger (inputs and outcome of each collision), written atomically.
 
 Resume and determinism: after every snapshot the system continues from the snapshot *read back from
@@ -41,6 +45,8 @@ import dataclasses
 import hashlib
 import json
 import math
+import os
+import shutil
 import time
 import warnings
 from collections.abc import Callable
@@ -55,10 +61,22 @@ from taisph.evolve.collision import add_particle, colliding_pair, measure, repla
 from taisph.evolve.outcomes import merge_outcome, resolve_local
 from taisph.evolve.system import EvolveSystem
 from taisph.io.atomic import atomic_path, atomic_write_text
+from taisph.io.json_seal import file_digest, json_digest, read_sealed_json, write_sealed_json
 from taisph.nbody.handoff import system_bodies
 from taisph.nbody.units import G_SI, M_SUN, YR
 
 EXACT_FINISH = {"ias15": 1, "mercurius": 0, "trace": 0}
+#: the keys of a snapshot's ``.json``: always written, and written since 2026-12-24 (older files lack them)
+SNAPSHOT_KEYS = ("index", "t_yr", "next_k", "names", "bodies", "n_collisions", "budget")
+SNAPSHOT_OPTIONAL = ("orbits", "wall_s", "bin_sha256", "ledger_sha256")
+
+
+class _Unusable(RunDirError):
+    """A snapshot that cannot be resumed from; ``ledger``: because the collision ledger is damaged."""
+
+    def __init__(self, message: str, ledger: bool = False):
+        super().__init__(message)
+        self.ledger = ledger
 
 
 def _empty_budget() -> dict:
@@ -86,6 +104,7 @@ class SystemRun:
     future: object | None = None
     error: str | None = None
     wall_s: float = 0.0
+    notes: list[str] = field(default_factory=list)  # what a resume found damaged (load_last)
 
     @property
     def label(self) -> str:
@@ -121,11 +140,13 @@ class SystemRun:
         binary = snaps / f"{k:05d}.bin"
         with atomic_path(binary) as tmp:
             self.sim.save_to_file(str(tmp))
+            bin_sha256 = file_digest(tmp)
         names = [self.sim.particles[i].name for i in range(self.sim.N)]
         state = {"index": k, "t_yr": self.sim.t / YR, "next_k": self.next_k, "names": names,
                  "bodies": self.bodies, "n_collisions": len(self.ledger), "budget": self.budget,
-                 "orbits": self._orbits(), "wall_s": self.wall_s}
-        atomic_write_text(snaps / f"{k:05d}.json", json.dumps(state))
+                 "orbits": self._orbits(), "wall_s": self.wall_s, "bin_sha256": bin_sha256,
+                 "ledger_sha256": json_digest(self.ledger)}
+        write_sealed_json(snaps / f"{k:05d}.json", state)
         self.snap_index = k
         self.sim = self._load_binary(binary, names)
 
@@ -138,35 +159,86 @@ class SystemRun:
         self._configure(sim)
         return sim
 
+    def _read_ledger(self, n: int, js: Path, digest: str | None) -> list[dict]:
+        """The first ``n`` entries of the collision ledger, checked against snapshot ``js``'s ``digest``."""
+        if n == 0:
+            return []
+        path = self.directory / "collisions.json"
+        try:
+            entries = json.loads(path.read_bytes())
+        except (OSError, ValueError):
+            raise _Unusable(f"collision ledger {path} cannot be read (missing or not valid JSON)", True) from None
+        if not isinstance(entries, list) or len(entries) < n:
+            raise _Unusable(f"collision ledger {path} is damaged: it lacks collisions that {js.name} counts", True)
+        entries = entries[:n]
+        if digest is not None and json_digest(entries) != digest:
+            raise _Unusable(f"collision ledger {path} is damaged: its first {n} collisions do not match the "
+                            f"SHA-256 in {js.name}", True)
+        return entries
+
+    def _restore(self, js: Path) -> None:
+        """Restore snapshot ``js`` (its ``.json``, ``.bin`` and the ledger up to it), or raise _Unusable
+        saying why it cannot be; nothing is changed unless every part passes its checks."""
+        try:
+            state = read_sealed_json("evolve snapshot", js, SNAPSHOT_KEYS, SNAPSHOT_OPTIONAL)
+        except RunDirError as exc:
+            raise _Unusable(str(exc)) from None
+        binary = js.with_suffix(".bin")
+        if not binary.is_file():
+            raise _Unusable(f"evolve snapshot {js}: its {binary.name} is missing")
+        if "bin_sha256" in state and file_digest(binary) != state["bin_sha256"]:
+            raise _Unusable(f"evolve snapshot {binary} is damaged: its content does not match the SHA-256 in "
+                            f"{js.name}")
+        ledger = self._read_ledger(state["n_collisions"], js, state.get("ledger_sha256"))
+        try:
+            sim = self._load_binary(binary, state["names"])
+        except (RuntimeError, ValueError, OSError, IndexError) as exc:   # an unsealed snapshot of before
+            raise _Unusable(f"evolve snapshot {binary} cannot be read by REBOUND ({exc})") from None
+        self.sim, self.bodies, self.budget, self.ledger = sim, state["bodies"], state["budget"], ledger
+        self.snap_index, self.next_k = state["index"], state["next_k"]
+        self.wall_s = state.get("wall_s", 0.0)
+        self.state = "done" if self.t_yr >= self.settings["years"] * (1 - 1e-12) else "integrating"
+
     def load_last(self) -> bool:
-        """Restore the last complete snapshot (and the ledger up to it); False if there is none."""
+        """Restore the last snapshot that passes its checks (and the ledger up to it); False if none does.
+
+        A later snapshot that fails them (damaged on disk, or its ledger is) is moved into
+        ``snapshots/damaged/`` with a note in :attr:`notes`; the run continues from the earlier one, which
+        an uninterrupted run passed through too, so it ends the same."""
         snaps = self.directory / "snapshots"
+        skipped: list[tuple[Path, _Unusable]] = []
         for js in sorted(snaps.glob("[0-9]*.json"), reverse=True):
             try:
-                state = json.loads(js.read_text())
-            except (OSError, ValueError):
+                self._restore(js)
+            except _Unusable as exc:
+                skipped.append((js, exc))
                 continue
-            binary = js.with_suffix(".bin")
-            if not binary.exists():
-                continue
-            self.sim = self._load_binary(binary, state["names"])
-            self.bodies = state["bodies"]
-            self.budget = state["budget"]
-            self.snap_index = state["index"]
-            self.next_k = state["next_k"]
-            self.wall_s = state.get("wall_s", 0.0)
-            ledger = self.directory / "collisions.json"
-            entries = json.loads(ledger.read_text()) if ledger.exists() else []
-            self.ledger = entries[: state["n_collisions"]]
-            self.state = "done" if self.t_yr >= self.settings["years"] * (1 - 1e-12) else "integrating"
+            if skipped:
+                aside = snaps / "damaged"
+                aside.mkdir(exist_ok=True)
+                for bad, exc in skipped:
+                    for f in (bad, bad.with_suffix(".bin")):
+                        if f.exists():
+                            os.replace(f, aside / f.name)
+                    self.notes.append(f"{exc}; {self.label} resumes from snapshot {js.name} "
+                                      f"(the later one moved to {aside})")
+                if any(exc.ledger for _, exc in skipped) and (self.directory / "collisions.json").exists():
+                    shutil.copy2(self.directory / "collisions.json", aside / "collisions.json")
             return True
+        self.notes.extend(str(exc) for _, exc in skipped)
         return False
 
     def history(self) -> list[dict]:
-        """Every snapshot's state (t, orbits, budget), in order."""
+        """Every snapshot's state (t, orbits, budget), in order; one that fails its checks is left out, with
+        a note in :attr:`notes` (the report then has a gap, not a wrong point)."""
         out = []
         for js in sorted((self.directory / "snapshots").glob("[0-9]*.json")):
-            out.append(json.loads(js.read_text()))
+            try:
+                out.append(read_sealed_json("evolve snapshot", js, SNAPSHOT_KEYS, SNAPSHOT_OPTIONAL))
+            except RunDirError as exc:
+                note = f"{exc}; the report of {self.label} leaves it out"
+                if note not in self.notes:
+                    self.notes.append(note)
         return out
 
     # -------------------------------------------------------------------------------------------
@@ -347,7 +419,8 @@ def make_systems(es: EvolveSystem, out: Path, models: list[str], realisations: i
                 runs.append(run)
                 continue
             if resume:
-                raise RunDirError(f"{run.directory}: no snapshot to resume from")
+                why = f" ({run.notes[0]})" if run.notes else ""
+                raise RunDirError(f"{run.directory}: no snapshot to resume from{why}")
             run.sim, run.bodies = initial_simulation(es, k, settings["integrator"], settings["dt_code"],
                                                      settings["radius_factor"])
             run._configure(run.sim)
