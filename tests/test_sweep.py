@@ -1,6 +1,7 @@
 """``taisph sweep`` (taisph.campaign): a 2 x 2 sweep on a two-worker LocalCluster gives the 4-row table and a
 rerun skips all four; a point the set-up refuses is reported and the others finish; a point whose worker is
-killed is retried and resumes from its checkpoint; bad input is one line, exit 2, before any run starts.
+killed is retried and resumes from its checkpoint; bad input is one line, exit 2, before any run starts; a
+finished sweep with one of its JSON files damaged resumes to the same table or is refused in one line.
 
 One two-worker cluster serves the module; the CLI tests connect to it with ``--scheduler``.  The runs are
 those of tests/test_parallel.py: two self-gravitating basalt spheres, 82 particles, ~30 steps.
@@ -8,12 +9,16 @@ those of tests/test_parallel.py: two self-gravitating basalt spheres, 82 particl
 
 import csv
 import os
+import shutil
 import signal
+import tempfile
 from pathlib import Path
 
 import h5py
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from taisph.analysis.outcome import target_outcome
 from taisph.campaign.points import Point, name_points, parse_vary, product_points, split_values, validate_points
@@ -189,3 +194,88 @@ def test_point_names_are_safe_and_unique():
     assert split_values("1,[2,3],'a,b'") == ["1", "[2,3]", "'a,b'"]
     with pytest.raises(ConfigError, match="table.key"):
         parse_vary(["impact..speed=1"])
+
+
+# ---------------------------------------------------------------------------------------------------
+# A finished sweep with one of its files damaged (taisph.io.json_seal): resumed to the same table, or
+# refused in one line.  Before the seals a damaged task.json or outcome.json failed its point with a
+# JSONDecodeError (or, still parsing, was reused with other numbers) and a damaged sweep.json raised.
+
+DAMAGE_MODES = ("flip", "truncate", "empty", "append", "delete")
+#: the columns that do not depend on the run's numbers (which call ran it, and how long it took)
+RUN_COLUMNS = ("state", "wall_s", "sph_wall_s")
+
+
+@pytest.fixture(scope="module")
+def finished_sweep(engine, tmp_path_factory) -> Path:
+    d = tmp_path_factory.mktemp("sweep_damage")
+    (d / "tiny.toml").write_text(TINY.replace("ANGLE", "0.0"))
+    assert main(["sweep", str(d / "tiny.toml"), "--vary", "impact.speed=1500,2000", "--set",
+                 "simulation.end_time=2.0", "--out", str(d / "sweep"), "--scheduler",
+                 engine.cluster.scheduler_address, "--quiet"]) == 0
+    return d / "sweep"
+
+
+def _table(out: Path) -> list[dict]:
+    with open(out / "outcomes.csv", newline="") as fh:
+        return [{k: v for k, v in r.items() if k not in RUN_COLUMNS} for r in csv.DictReader(fh)]
+
+
+def _resume_damaged(finished_sweep, engine, capsys, tmp_path, which: int, mode: str, pos: int, mask: int) -> str:
+    out = tmp_path / "sweep"
+    shutil.copytree(finished_sweep, out)
+    (out / "outcomes.csv").unlink()
+    files = [out / "sweep.json"] + sorted(p for p in (out / "points").glob("*/*.json"))
+    target = files[which % len(files)]
+    good = target.read_bytes()
+    b = bytearray(good)
+    if mode == "delete":
+        target.unlink()
+    else:
+        b = {"flip": lambda: b[:pos % len(b)] + bytes([b[pos % len(b)] ^ mask]) + b[pos % len(b) + 1:],
+             "truncate": lambda: b[:pos % len(b)], "empty": bytearray, "append": lambda: b + b"\n\x00"}[mode]()
+        target.write_bytes(bytes(b))
+    capsys.readouterr()
+    rc = main(["sweep", "--resume", str(out), "--scheduler", engine.cluster.scheduler_address, "--quiet"])
+    err = capsys.readouterr().err
+    if target.name == "sweep.json" and rc == 2:
+        lines = [ln for ln in err.splitlines() if ln.startswith("taisph: error")]
+        assert len(lines) == 1 and "sweep.json" in lines[0] and "Traceback" not in err, err
+        return "refused"
+    assert rc == 0, (target, mode, err)
+    assert _table(out) == _table(finished_sweep), (target, mode)
+    return "recovered"
+
+
+@settings(max_examples=8, derandomize=True, deadline=None, database=None, suppress_health_check=list(HealthCheck))
+@given(which=st.integers(0, 20), mode=st.sampled_from(DAMAGE_MODES), pos=st.integers(0, 1 << 16),
+       mask=st.integers(1, 255))
+def test_a_damaged_sweep_file_is_recomputed_or_refused(finished_sweep, engine, capsys, which, mode, pos, mask):
+    with tempfile.TemporaryDirectory() as tmp:
+        _resume_damaged(finished_sweep, engine, capsys, Path(tmp), which, mode, pos, mask)
+
+
+@pytest.mark.parametrize("name", ["task.json", "outcome.json"])
+def test_a_digit_changed_in_a_cache_is_not_reused(finished_sweep, engine, capsys, tmp_path, name):
+    """A cache that still parses but holds another number: measured again, the table unchanged."""
+    path = sorted((finished_sweep / "points").glob(f"*/{name}"))[0]
+    text = path.read_text()
+    key = '"steps": ' if name == "task.json" else '"n_fragments": '
+    which = 1 + sorted(p for p in (finished_sweep / "points").glob("*/*.json")).index(path)
+    assert _resume_damaged(finished_sweep, engine, capsys, tmp_path, which, "flip",
+                           text.index(key) + len(key), 0x01) == "recovered"
+
+
+def test_a_damaged_sweep_json_is_refused_in_one_line(finished_sweep, engine, capsys, tmp_path):
+    text = (finished_sweep / "sweep.json").read_text()
+    assert _resume_damaged(finished_sweep, engine, capsys, tmp_path, 0, "flip", text.index("1500"), 0x01) \
+        == "refused"
+
+
+@pytest.mark.slow
+@settings(max_examples=60, deadline=None, database=None, suppress_health_check=list(HealthCheck))
+@given(which=st.integers(0, 20), mode=st.sampled_from(DAMAGE_MODES), pos=st.integers(0, 1 << 16),
+       mask=st.integers(1, 255))
+def test_damaged_sweep_files_bigger_run(finished_sweep, engine, capsys, which, mode, pos, mask):
+    with tempfile.TemporaryDirectory() as tmp:
+        _resume_damaged(finished_sweep, engine, capsys, Path(tmp), which, mode, pos, mask)

@@ -27,7 +27,6 @@ error and is not retried; any other exception (a crash, a lost worker) is retrie
 
 from __future__ import annotations
 
-import json
 import math
 import time
 from collections.abc import Callable
@@ -38,13 +37,19 @@ from taisph.analysis.outcome import target_outcome
 from taisph.campaign.points import Point
 from taisph.config import load_scenario
 from taisph.errors import RunDirError, TaisphError
-from taisph.io.atomic import atomic_write_text
+from taisph.io.json_seal import read_sealed_json, write_sealed_json
 from taisph.io.snapshots import list_snapshots, read_snapshot
 from taisph.parallel import Engine, run_scenario
 
 SWEEP_FILE = "sweep.json"
 OUTCOME_FILE = "outcome.json"
 POINTS_DIR = "points"
+#: the keys of sweep.json a resume reads, and the engine's, which older sweeps may lack
+SWEEP_KEYS = ("scenario", "overrides", "varied", "target", "points")
+SWEEP_OPTIONAL = ("out", "workers", "threads_per_worker", "scheduler", "arch")
+#: the keys of a point's cached outcome (outcome.json)
+OUTCOME_KEYS = ("target", "t_end", "Q", "largest_mass_fraction", "largest_speed", "second_mass_fraction",
+                "second_speed", "damaged_mass_fraction", "n_fragments", "n_resolved", "target_particles")
 
 #: the outcome columns of every point (besides the varied keys), in table order
 OUTCOME_COLUMNS = ("point", "status", "error", "Q", "largest_mass_fraction", "largest_speed",
@@ -75,10 +80,9 @@ def point_outcome(run_dir: str | Path, target: str, summary: dict, scenario) -> 
     """The outcome row of one finished run directory (module doc); cached in ``RUN_DIR/outcome.json``."""
     run_dir = Path(run_dir)
     cache = run_dir / OUTCOME_FILE
-    if cache.is_file():
-        old = json.loads(cache.read_text())
-        if old.get("target") == target and old.get("t_end") == summary["t_end"]:
-            return old
+    old = _cached_outcome(cache)
+    if old is not None and old.get("target") == target and old.get("t_end") == summary["t_end"]:
+        return old
     o = target_outcome(run_dir, target)
     row = {"target": target, "t_end": summary["t_end"], "Q": impact_energy(run_dir, scenario),
            "largest_mass_fraction": o.largest_mass_fraction, "largest_speed": o.largest_speed,
@@ -86,8 +90,19 @@ def point_outcome(run_dir: str | Path, target: str, summary: dict, scenario) -> 
            "second_speed": float(o.fragment_speeds[1]) if len(o.fragment_speeds) > 1 else 0.0,
            "damaged_mass_fraction": o.damaged_mass_fraction, "n_fragments": o.n_fragments,
            "n_resolved": o.n_resolved, "target_particles": o.n_particles}
-    atomic_write_text(cache, json.dumps(row, indent=1))
+    write_sealed_json(cache, row, indent=1)
     return row
+
+
+def _cached_outcome(path: Path) -> dict | None:
+    """The outcome row cached in ``path``; None if there is none or it fails its seal (then it is measured
+    again from the run's snapshots)."""
+    if not path.is_file():
+        return None
+    try:
+        return read_sealed_json("point outcome", path, OUTCOME_KEYS, optional=())
+    except RunDirError:
+        return None
 
 
 def run_point(scenario_path: str, run_dir: str, overrides: list[str], target: str | None = None) -> dict:
@@ -189,18 +204,27 @@ def run_points(engine: Engine, scenario_path: str | Path, points: list[Point], p
 
 
 def write_sweep_file(out: Path, meta: dict) -> None:
+    """``OUT/sweep.json``, sealed (:mod:`taisph.io.json_seal`)."""
     out.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(out / SWEEP_FILE, json.dumps(meta, indent=1))
+    write_sealed_json(out / SWEEP_FILE, meta, indent=1)
 
 
 def read_sweep_file(out: str | Path) -> dict:
+    """The sweep's inputs; RunDirError (one line) if the file is missing or damaged."""
     path = Path(out) / SWEEP_FILE
     if not path.is_file():
         raise RunDirError(f"{out}: not a sweep directory (no {SWEEP_FILE})")
-    return json.loads(path.read_text())
+    meta = read_sealed_json("sweep file", path, SWEEP_KEYS, SWEEP_OPTIONAL)
+    points = meta["points"]
+    if not (isinstance(points, list) and all(
+            isinstance(p, dict) and isinstance(p.get("name"), str) and isinstance(p.get("values"), dict)
+            and all(isinstance(v, str) for v in p["values"].values()) for p in points)):
+        raise RunDirError(f"sweep file {path} is damaged: each point must be a name and a table of values")
+    return meta
 
 
 def points_from_meta(meta: dict) -> list[Point]:
+    """The points of a sweep file (as :func:`read_sweep_file` returns it)."""
     return [Point(dict(p["values"]), name=p["name"], origin=f"{SWEEP_FILE} point {p['name']}")
             for p in meta["points"]]
 

@@ -15,25 +15,30 @@ another scenario                            :class:`taisph.errors.RunDirError`, 
 
 "Same scenario" compares the resolved scenario (every default filled in) without ``[runtime]`` and
 ``[pipeline]``, which do not change the SPH result.  The summary of a finished run is stored as
-``RUN_DIR/task.json`` so that reuse reads no snapshot.  The task does not initialise Taichi: on a Dask
-worker :class:`taisph.parallel.engine.TaichiRuntime` has done it; in a plain process the caller
-(or the scenario's ``[runtime]`` table) does.
+``RUN_DIR/task.json`` so that reuse reads no snapshot; it is sealed with its SHA-256
+(:mod:`taisph.io.json_seal`), and one that fails the seal is not reused: the run is resumed from its
+checkpoint at its end instead, which gives the same summary but the wall times of this call.
+
+The task does not initialise Taichi: on a Dask worker :class:`taisph.parallel.engine.TaichiRuntime` has
+done it; in a plain process the caller (or the scenario's ``[runtime]`` table) does.
 """
 
 from __future__ import annotations
 
-import json
 import time
 from pathlib import Path
 
 from taisph.config import Scenario, load_scenario
 from taisph.config.loader import read_toml, validate_scenario
 from taisph.errors import RunDirError
-from taisph.io.atomic import atomic_write_text
+from taisph.io.json_seal import read_sealed_json, write_sealed_json
 from taisph.io.snapshots import list_snapshots, read_snapshot_attrs
 from taisph.run import Runner
 
 SUMMARY = "task.json"
+#: the keys of the stored summary (sealed: taisph.io.json_seal; a damaged one is not reused)
+SUMMARY_KEYS = ("run_dir", "state", "t_end", "end_time", "complete", "steps", "n_particles", "snapshots",
+                "sph_wall_s", "particle_steps_per_s", "conservation")
 
 
 def _sph_part(scenario: Scenario) -> dict:
@@ -69,6 +74,17 @@ def last_snapshot_time(run_dir: Path) -> float | None:
     return float(read_snapshot_attrs(snaps[-1])["time"])
 
 
+def _stored_summary(path: Path) -> dict | None:
+    """The summary a finished run left in ``path``; None if there is none or it fails its seal (then the
+    run is resumed from its checkpoint at its end, which gives the same summary but the wall times)."""
+    if not path.is_file():
+        return None
+    try:
+        return read_sealed_json("run summary", path, SUMMARY_KEYS, optional=())
+    except RunDirError:
+        return None
+
+
 def run_scenario(scenario_path: str | Path, run_dir: str | Path, overrides: list[str] | None = None, *,
                  require_end: bool = True) -> dict:
     """Run, resume or reuse the run of ``scenario_path`` (with ``--set``-style ``overrides``) in ``run_dir``.
@@ -102,9 +118,9 @@ def run_scenario(scenario_path: str | Path, run_dir: str | Path, overrides: list
                               "choose another run directory")
         t_last = last_snapshot_time(run_dir)
         summary_file = run_dir / SUMMARY
-        if not resume_overrides and t_last is not None and t_last >= end * (1.0 - 1e-9) \
-                and summary_file.is_file():
-            summary = json.loads(summary_file.read_text())
+        summary = _stored_summary(summary_file) if not resume_overrides and t_last is not None \
+            and t_last >= end * (1.0 - 1e-9) else None
+        if summary is not None:
             summary.update(state="reused", wall_s=time.perf_counter() - wall0, run_dir=str(run_dir))
             return summary
         if (run_dir / "checkpoint.h5").is_file():
@@ -123,7 +139,7 @@ def run_scenario(scenario_path: str | Path, run_dir: str | Path, overrides: list
                "snapshots": result.outputs, "sph_wall_s": result.wall_s,
                "particle_steps_per_s": result.particle_steps_per_s, "conservation": dict(result.conservation)}
     if complete:
-        atomic_write_text(run_dir / SUMMARY, json.dumps(summary, indent=2))
+        write_sealed_json(run_dir / SUMMARY, summary, indent=2)
     elif require_end:
         raise RunDirError(f"the run in {run_dir} stopped at t = {result.t_end:.6g} s before end_time = {end:g} s "
                           f"(simulation.max_steps = {scenario.simulation.max_steps}); run it again with a larger "
