@@ -96,6 +96,29 @@ def test_cache_is_reused_and_rebuilt_when_the_source_changes(tmp_path, monkeypat
     assert not list(out.parent.glob(".*.tmp"))                                        # written atomically
 
 
+@pytest.mark.parametrize("damage", ["flip", "truncate", "garbage"])
+def test_a_damaged_cache_is_rebuilt_to_the_same_bytes(tmp_path, monkeypatch, damage):
+    """The cached table is checked against the SHA-256 beside it before HDF5 opens it: a flipped byte
+    (read back as other numbers, or a crash inside HDF5), a cut or a file of random bytes is rebuilt, to
+    the bytes of the first build (which a run's checkpoint records)."""
+    monkeypatch.setenv("TAISPH_CACHE", str(tmp_path / "cache"))
+    src_path = tmp_path / "synthetic.txt"
+    _write_source(src_path, np.geomspace(10.0, 1e4, 12), np.geomspace(10.0, 1e5, 10))
+    out = tb.cached_table(str(src_path))
+    good = out.read_bytes()
+    assert (out.parent / (out.name + ".sha256")).read_text().strip() == tb.file_sha256(out)
+    b = bytearray(good)
+    if damage == "flip":
+        b[len(b) // 2] ^= 0x20
+    elif damage == "truncate":
+        b = b[: len(b) // 3]
+    else:
+        b = bytearray(np.random.default_rng(3).integers(0, 256, len(b), dtype=np.uint8).tobytes())
+    out.write_bytes(bytes(b))
+    assert tb.cached_table(str(src_path)) == out
+    assert out.read_bytes() == good
+
+
 def test_nonmonotone_rows_drop_nodes_and_clamp():
     rho = np.array([1.0, 2.0])
     T = np.array([1.0, 2.0, 3.0, 4.0])

@@ -5,9 +5,13 @@ A library material says ``eos = "tabulated"`` and ``eos_source = "woma:ANEOS_for
 path to any table in the same layout); :func:`cached_table` returns the converted HDF5 file, building it
 on first use in the cache directory (``$TAISPH_CACHE``, else ``~/.cache/taisph``, sub-directory
 ``eos/``).  The cached file records the SHA-256 of its source and the converter version, and is rebuilt
-when either changes.  WoMa (Ruiz-Bonilla et al. 2021, MNRAS 500, 2861; GPLv3+) is an optional extra
-(``pip install "taisph[planets]"``): its data files are located without importing it; without it a
-material that needs one raises :class:`taisph.errors.ExtraMissingError`, one line.
+when either changes.  A ``.sha256`` file beside it holds the SHA-256 of the cached file itself, checked
+before HDF5 opens it: a cache damaged on disk is rebuilt, not read with wrong numbers or a crash inside
+HDF5 (the cached file's own bytes stay those of earlier versions, which a run's checkpoint records).
+
+WoMa (Ruiz-Bonilla et al. 2021, MNRAS 500, 2861; GPLv3+) is an optional extra (``pip install
+"taisph[planets]"``): its data files are located without importing it; without it a material that needs
+one raises :class:`taisph.errors.ExtraMissingError`, one line.
 
 **Source layout** (WoMa's "SESAME-style" text files): 12 comment lines, a version date, ``n_rho n_T``,
 the density axis (kg/m³), the temperature axis (K), then n_rho × n_T lines ``u p c s`` (J/kg, Pa, m/s,
@@ -90,6 +94,7 @@ import h5py
 import numpy as np
 
 from taisph.errors import ConfigError, ExtraMissingError
+from taisph.io.atomic import atomic_write_text
 from taisph.sph.eos_table import increasing_nodes, read_table, resample_rho_T, write_table
 
 CONVERTER_VERSION = "1"
@@ -238,7 +243,23 @@ def _build(source: Path, out: Path, material: str, citation: str) -> None:
                 citation=citation, dropped_nodes=conv.dropped_nodes)
     with h5py.File(tmp, "a") as f:
         f["T"] = conv.T
+    atomic_write_text(_digest_path(out), file_sha256(tmp) + "\n")   # a stale digest fails: rebuilt again
     os.replace(tmp, out)
+
+
+def _digest_path(table: Path) -> Path:
+    return table.with_name(table.name + ".sha256")
+
+
+def _intact(table: Path) -> bool:
+    """Whether the cached ``table`` matches the digest beside it (a cache of before the digests: True)."""
+    digest = _digest_path(table)
+    if not digest.is_file():
+        return True
+    try:
+        return digest.read_text().strip() == file_sha256(table)
+    except (OSError, UnicodeDecodeError):
+        return False
 
 
 def cached_table(source: str, material: str = "", base: Path | None = None) -> Path:
@@ -250,7 +271,7 @@ def cached_table(source: str, material: str = "", base: Path | None = None) -> P
     if not source.startswith(WOMA_PREFIX):   # a user's table: one cache file per source path
         name += "-" + hashlib.sha1(str(path).encode()).hexdigest()[:8]
     out = cache_dir() / f"{name}.h5"
-    if out.is_file():
+    if out.is_file() and _intact(out):
         try:
             with h5py.File(out, "r") as f:
                 ok = (f.attrs.get("source_sha256") == digest
