@@ -71,14 +71,16 @@ def _parser() -> argparse.ArgumentParser:
                         "runtime.threads")
     r.add_argument("--overwrite", action="store_true", help="replace the outputs of an existing run directory")
     r.add_argument("--max-particles", type=float, default=None, metavar="N",
-                   help="refuse scenarios with more particles than this (default 2e7)")
+                   help="refuse scenarios with more particles than this (default 2e7; inf: no count "
+                        "limit, the memory check stays)")
     r.add_argument("--quiet", action="store_true", help="no progress display")
 
     v = sub.add_parser("validate", help="check a scenario file and print the resolved scenario")
     v.add_argument("scenario")
     v.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
     v.add_argument("--max-particles", type=float, default=None, metavar="N",
-                   help="refuse scenarios with more particles than this (default 2e7)")
+                   help="refuse scenarios with more particles than this (default 2e7; inf: no count "
+                        "limit, the memory check stays)")
 
     m = sub.add_parser("materials", help="table of the material library")
     m.add_argument("names", nargs="*")
@@ -159,6 +161,8 @@ def _max_particles(value: float | None):
         return DEFAULT_MAX_PARTICLES
     if not value >= 1:
         raise TaisphError(f"--max-particles {value:g}: must be >= 1")
+    if value == float("inf"):   # no count limit; the memory check stays
+        return None
     return int(value)
 
 
@@ -211,7 +215,7 @@ def cmd_run(args) -> int:
     return 0
 
 
-def _checked_scene(path: str, overrides: list[str], max_particles: int):
+def _checked_scene(path: str, overrides: list[str], max_particles: int | None):
     """Load a scenario and build its materials and particles on the CPU, so that material, size, geometry
     and initial-state errors show before anything runs; returns (scenario, materials, scene)."""
     from taisph import runtime
