@@ -410,7 +410,9 @@ def loop_settings(es: EvolveSystem, years: float | None = None) -> dict:
 
 def make_systems(es: EvolveSystem, out: Path, models: list[str], realisations: int, settings: dict,
                  resume: bool) -> list[SystemRun]:
-    """A SystemRun per (model, realisation), new (snapshot 0 written) or restored from disk."""
+    """A SystemRun per (model, realisation), new (snapshot 0 written) or restored from disk; on resume, a
+    system with no snapshot that passes its checks starts again from its initial conditions (which the
+    system file and the realisation fix), so a run stopped while it wrote the first snapshots resumes."""
     runs = []
     for model in models:
         for k in range(realisations):
@@ -418,9 +420,8 @@ def make_systems(es: EvolveSystem, out: Path, models: list[str], realisations: i
             if resume and run.load_last():
                 runs.append(run)
                 continue
-            if resume:
-                why = f" ({run.notes[0]})" if run.notes else ""
-                raise RunDirError(f"{run.directory}: no snapshot to resume from{why}")
+            if resume:   # stopped before its first snapshot, or none passes: the same start, again
+                run.notes.append(f"{run.label}: no snapshot to resume from; it starts again from t = 0")
             run.sim, run.bodies = initial_simulation(es, k, settings["integrator"], settings["dt_code"],
                                                      settings["radius_factor"])
             run._configure(run.sim)
