@@ -91,6 +91,24 @@ def test_a_failed_write_leaves_no_run_directory_and_one_line(tmp_path, capsys, m
     assert not out.exists()
 
 
+def test_a_run_stopped_before_its_first_output_is_told_to_overwrite_not_resume(tmp_path, capsys) -> None:
+    """A run killed during its set-up leaves scenario.toml and no checkpoint: the message said "continue it
+    with taisph run --resume", which then refused the directory as not resumable."""
+    out = tmp_path / "run"
+    _small_run(out)
+    rc, lines = _main("run", str(RINGS), "--out", str(out), capsys=capsys)
+    _one_error_line(rc, lines, "--resume")                       # a checkpoint: resume it
+    (out / "checkpoint.h5").unlink()
+    rc, lines = _main("run", str(RINGS), "--out", str(out), capsys=capsys)
+    line = _one_error_line(rc, lines, "holds no checkpoint", "--overwrite")
+    assert "--resume" not in line
+    rc, lines = _main("run", "--resume", str(out), capsys=capsys)
+    _one_error_line(rc, lines, "not a resumable run directory")
+    rc, lines = _main("run", str(RINGS), "--out", str(out), "--overwrite", "--quiet",
+                      *sum((["--set", o] for o in SMALL), []), capsys=capsys)
+    assert rc == 0 and (out / "checkpoint.h5").is_file()
+
+
 # -------------------------------------------------------------------- 3. --arch gpu without a GPU
 def _gpu_present() -> bool:
     return any(runtime.probe_backend(b)[0] for b in runtime.GPU_BACKENDS)
