@@ -137,6 +137,23 @@ def test_a_damaged_ledger_falls_back_to_before_the_collision(straight, capsys) -
     assert any("collisions.json" in ln and "resumes from snapshot 00005.json" in ln for ln in lines), lines
 
 
+def test_a_system_whose_snapshots_all_fail_starts_again(straight, capsys) -> None:
+    """Every .bin gone: every snapshot is set aside and the system starts again from t = 0, to the same end."""
+    with tempfile.TemporaryDirectory() as tmp:
+        run = Path(tmp) / "run"
+        files = _stopped_copy(straight, run, 4)
+        for f in files:
+            if f.suffix == ".bin":
+                f.unlink()
+        capsys.readouterr()
+        assert main(["evolve", "--resume", str(run), "--quiet"]) == 0
+        err = capsys.readouterr().err
+        assert "none is left" in err and "starts again from t = 0" in err, err
+        assert sorted(p.name for p in (run / "merge" / "r0" / "snapshots" / "damaged").iterdir()) == \
+            [f"{k:05d}.json" for k in range(5)]
+        assert _result(run) == _result(straight)
+
+
 @pytest.mark.parametrize("which", [0, 1])
 def test_damaged_run_settings_are_refused_in_one_line(straight, capsys, which) -> None:
     """A digit changed in evolve.json or system.toml would resume another run: refused."""

@@ -204,29 +204,30 @@ class SystemRun:
 
         A later snapshot that fails them (damaged on disk, or its ledger is) is moved into
         ``snapshots/damaged/`` with a note in :attr:`notes`; the run continues from the earlier one, which
-        an uninterrupted run passed through too, so it ends the same."""
+        an uninterrupted run passed through too, so it ends the same (if none passes, all are moved)."""
         snaps = self.directory / "snapshots"
         skipped: list[tuple[Path, _Unusable]] = []
+        restored = None
         for js in sorted(snaps.glob("[0-9]*.json"), reverse=True):
             try:
                 self._restore(js)
             except _Unusable as exc:
                 skipped.append((js, exc))
                 continue
-            if skipped:
-                aside = snaps / "damaged"
-                aside.mkdir(exist_ok=True)
-                for bad, exc in skipped:
-                    for f in (bad, bad.with_suffix(".bin")):
-                        if f.exists():
-                            os.replace(f, aside / f.name)
-                    self.notes.append(f"{exc}; {self.label} resumes from snapshot {js.name} "
-                                      f"(the later one moved to {aside})")
-                if any(exc.ledger for _, exc in skipped) and (self.directory / "collisions.json").exists():
-                    shutil.copy2(self.directory / "collisions.json", aside / "collisions.json")
-            return True
-        self.notes.extend(str(exc) for _, exc in skipped)
-        return False
+            restored = js
+            break
+        if skipped:
+            aside = snaps / "damaged"
+            aside.mkdir(exist_ok=True)
+            then = f"{self.label} resumes from snapshot {restored.name}" if restored else "none is left"
+            for bad, exc in skipped:
+                for f in (bad, bad.with_suffix(".bin")):
+                    if f.exists():
+                        os.replace(f, aside / f.name)
+                self.notes.append(f"{exc}; {then} (its files set aside in {aside})")
+            if any(exc.ledger for _, exc in skipped) and (self.directory / "collisions.json").exists():
+                shutil.copy2(self.directory / "collisions.json", aside / "collisions.json")
+        return restored is not None
 
     def history(self) -> list[dict]:
         """Every snapshot's state (t, orbits, budget), in order; one that fails its checks is left out, with
