@@ -108,7 +108,8 @@ def _check(straight: Path, capsys, last: int, which: int, mode: str, pos: int, m
         assert _result(run) == expected, (target, mode)
         assert "Traceback" not in err
         snap_of_last = target.parent.name == "snapshots" and int(target.stem) == last
-        if changed and snap_of_last:
+        json_gone = target.suffix == ".json" and mode == "delete"   # as killed before it was written: no note
+        if changed and snap_of_last and not json_gone:
             assert any(target.name in ln and "resumes from snapshot" in ln for ln in lines), (target, mode, err)
             assert (target.parent / "damaged").is_dir() or mode == "delete"
         return "recovered", lines
@@ -123,6 +124,14 @@ CASES = dict(last=st.integers(1, 12), which=st.integers(0, 40), mode=st.sampled_
 def test_a_damaged_file_is_resumed_past_or_refused_in_one_line(straight, capsys, last, which, mode, pos, mask,
                                                                seed) -> None:
     _check(straight, capsys, last, which, mode, pos, mask, seed)
+
+
+@pytest.mark.parametrize("which, mode, note", [(4 + 2 * 1, "delete", False),    # 00001.json: a kill
+                                               (3 + 2 * 1, "delete", True)])    # 00001.bin: missing
+def test_a_deleted_last_json_is_a_kill_and_a_deleted_bin_is_noted(straight, capsys, which, mode, note) -> None:
+    """Found by the slow run: a last snapshot without its .json is one a kill left unfinished (no note)."""
+    outcome, lines = _check(straight, capsys, 1, which, mode, 0, 1, 0)
+    assert outcome == "recovered" and any("resumes from snapshot 00000.json" in ln for ln in lines) == note
 
 
 @pytest.mark.parametrize("mode", ["truncate", "garbage"])

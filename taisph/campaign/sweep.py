@@ -37,7 +37,7 @@ from taisph.analysis.outcome import target_outcome
 from taisph.campaign.points import Point
 from taisph.config import load_scenario
 from taisph.errors import RunDirError, TaisphError
-from taisph.io.json_seal import read_sealed_json, write_sealed_json
+from taisph.io.json_seal import read_sealed_cache, read_sealed_json, write_sealed_json
 from taisph.io.snapshots import list_snapshots, read_snapshot
 from taisph.parallel import Engine, run_scenario
 
@@ -80,7 +80,7 @@ def point_outcome(run_dir: str | Path, target: str, summary: dict, scenario) -> 
     """The outcome row of one finished run directory (module doc); cached in ``RUN_DIR/outcome.json``."""
     run_dir = Path(run_dir)
     cache = run_dir / OUTCOME_FILE
-    old = _cached_outcome(cache)
+    old = read_sealed_cache("point outcome", cache, OUTCOME_KEYS)   # a damaged one is measured again
     if old is not None and old.get("target") == target and old.get("t_end") == summary["t_end"]:
         return old
     o = target_outcome(run_dir, target)
@@ -92,17 +92,6 @@ def point_outcome(run_dir: str | Path, target: str, summary: dict, scenario) -> 
            "n_resolved": o.n_resolved, "target_particles": o.n_particles}
     write_sealed_json(cache, row, indent=1)
     return row
-
-
-def _cached_outcome(path: Path) -> dict | None:
-    """The outcome row cached in ``path``; None if there is none or it fails its seal (then it is measured
-    again from the run's snapshots)."""
-    if not path.is_file():
-        return None
-    try:
-        return read_sealed_json("point outcome", path, OUTCOME_KEYS, optional=())
-    except RunDirError:
-        return None
 
 
 def run_point(scenario_path: str, run_dir: str, overrides: list[str], target: str | None = None) -> dict:

@@ -72,3 +72,14 @@ def read_sealed_json(what: str, path: Path | str, required: tuple[str, ...] = ()
         if unknown:
             raise RunDirError(f"{what} {path} is damaged: it holds an unknown key {unknown[0]!r}")
     return obj
+
+
+def read_sealed_cache(what: str, path: Path | str, keys: tuple[str, ...]) -> dict | None:
+    """A cache written by :func:`write_sealed_json` with exactly ``keys``; None if it is missing or fails
+    :func:`read_sealed_json`'s checks (the caller then computes it again)."""
+    if not Path(path).is_file():
+        return None
+    try:
+        return read_sealed_json(what, path, keys, optional=())
+    except RunDirError:
+        return None

@@ -31,7 +31,7 @@ from pathlib import Path
 from taisph.config import Scenario, load_scenario
 from taisph.config.loader import read_toml, validate_scenario
 from taisph.errors import RunDirError
-from taisph.io.json_seal import read_sealed_json, write_sealed_json
+from taisph.io.json_seal import read_sealed_cache, write_sealed_json
 from taisph.io.snapshots import list_snapshots, read_snapshot_attrs
 from taisph.run import Runner
 
@@ -74,17 +74,6 @@ def last_snapshot_time(run_dir: Path) -> float | None:
     return float(read_snapshot_attrs(snaps[-1])["time"])
 
 
-def _stored_summary(path: Path) -> dict | None:
-    """The summary a finished run left in ``path``; None if there is none or it fails its seal (then the
-    run is resumed from its checkpoint at its end, which gives the same summary but the wall times)."""
-    if not path.is_file():
-        return None
-    try:
-        return read_sealed_json("run summary", path, SUMMARY_KEYS, optional=())
-    except RunDirError:
-        return None
-
-
 def run_scenario(scenario_path: str | Path, run_dir: str | Path, overrides: list[str] | None = None, *,
                  require_end: bool = True) -> dict:
     """Run, resume or reuse the run of ``scenario_path`` (with ``--set``-style ``overrides``) in ``run_dir``.
@@ -118,8 +107,9 @@ def run_scenario(scenario_path: str | Path, run_dir: str | Path, overrides: list
                               "choose another run directory")
         t_last = last_snapshot_time(run_dir)
         summary_file = run_dir / SUMMARY
-        summary = _stored_summary(summary_file) if not resume_overrides and t_last is not None \
-            and t_last >= end * (1.0 - 1e-9) else None
+        finished = not resume_overrides and t_last is not None and t_last >= end * (1.0 - 1e-9)
+        # a damaged summary is not reused: the run is resumed at its end, the same summary but the wall times
+        summary = read_sealed_cache("run summary", summary_file, SUMMARY_KEYS) if finished else None
         if summary is not None:
             summary.update(state="reused", wall_s=time.perf_counter() - wall0, run_dir=str(run_dir))
             return summary
