@@ -44,7 +44,6 @@ scenario's ``[pipeline]`` table (:class:`taisph.config.pipeline.PipelineConfig`)
 from __future__ import annotations
 
 import functools
-import hashlib
 import json
 import math
 import signal
@@ -68,6 +67,7 @@ from taisph.config.pipeline import PipelineConfig
 from taisph.errors import ConfigError, RunDirError
 from taisph.io.atomic import atomic_directory, atomic_path, is_temp_file, recover_directory
 from taisph.io.conserved import ConservedLog
+from taisph.io.digest import file_sha256
 from taisph.io.snapshots import list_snapshots, read_snapshot_attrs, snapshot_index
 from taisph.nbody import handoff, run_nbody
 from taisph.nbody.report import report_text
@@ -179,14 +179,6 @@ class PipelineResult:
 # helpers
 
 
-def _sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
-
-
 def _read_stamp(path: Path) -> dict | None:
     try:
         return json.loads(path.read_text())
@@ -200,7 +192,7 @@ def _write_stamp(stage_dir: Path, stamp: dict, outputs: list[str]) -> None:
     files = {}
     for name in outputs:
         p = stage_dir / name
-        files[name] = {"size": p.stat().st_size, "sha256": _sha256(p)}
+        files[name] = {"size": p.stat().st_size, "sha256": file_sha256(p)}
     _write_json(stage_dir / STAMP, {**stamp, "outputs": files})
 
 
@@ -213,7 +205,7 @@ def _valid_stamp(stage_dir: Path, inputs: dict) -> dict | None:
     for name, rec in stamp["outputs"].items():
         p = stage_dir / name
         try:
-            if p.stat().st_size != rec["size"] or _sha256(p) != rec["sha256"]:
+            if p.stat().st_size != rec["size"] or file_sha256(p) != rec["sha256"]:
                 return None
         except (OSError, KeyError, TypeError):
             return None
@@ -289,7 +281,7 @@ def _system_fingerprint(system) -> dict:
     """Name, files and their hashes, seed: enough to tell whether the system changed."""
     files = [Path(system.source)] + [PRESET_DIR / f"{p}.toml" for p in system.presets]
     return {"name": system.name, "source": str(system.source), "seed": system.seed,
-            "files": {str(f): _sha256(f) for f in files if f.is_file()}}
+            "files": {str(f): file_sha256(f) for f in files if f.is_file()}}
 
 
 # --------------------------------------------------------------------------------------------------
@@ -414,7 +406,7 @@ def _stage_fragments(run_dir: Path, pcfg: PipelineConfig, linking_length: float,
     tag = f"{snapshot_index(snap):05d}"
     out = run_dir / "fragments"
     h5 = out / f"fragments_{tag}.h5"
-    inputs = {"snapshot": snap.name, "snapshot_sha256": _sha256(snap), "linking_length": linking_length,
+    inputs = {"snapshot": snap.name, "snapshot_sha256": file_sha256(snap), "linking_length": linking_length,
               "exclude_damaged": exclude_damaged, "h_rule": "mean"}
     recover_directory(out)
     stamp = None if redo else _valid_stamp(out, inputs)
@@ -439,7 +431,7 @@ def _stage_nbody(run_dir: Path, fragments_h5: Path, system, orbit, where: str, p
                  years: float, mass_cut: float, redo: bool, log, notes: list[str]) -> tuple[str, dict]:
     out = run_dir / "nbody"
     table, _ = read_fragment_tables(fragments_h5, pcfg.handoff)
-    inputs = {"fragments": fragments_h5.name, "fragments_sha256": _sha256(fragments_h5),
+    inputs = {"fragments": fragments_h5.name, "fragments_sha256": file_sha256(fragments_h5),
               "handoff": pcfg.handoff, "system": _system_fingerprint(system),
               "collision": orbit.model_dump(), "collision_from": where, "nbody_years": years,
               "mass_cut_kg": mass_cut, "integrator": pcfg.integrator, "n_samples": pcfg.n_samples,

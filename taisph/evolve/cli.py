@@ -25,7 +25,8 @@ from rich.table import Table
 from taisph.errors import ConfigError, RunDirError
 from taisph.evolve.system import OUTCOME_MODELS, SPH_ISOLATIONS, load_evolve_system
 from taisph.io.atomic import atomic_write_text
-from taisph.io.json_seal import file_digest, read_sealed_json, write_sealed_json
+from taisph.io.digest import file_sha256
+from taisph.io.json_seal import read_sealed_json, write_sealed_json
 
 #: the keys of ``evolve.json`` a resume reads, and those older runs may lack
 META_KEYS = ("system", "outcome", "models", "realisations", "years", "settings", "scheduler", "arch", "workers",
@@ -143,7 +144,7 @@ def cmd_evolve(args) -> int:
             raise RunDirError(f"{out}: not an evolve run directory (no evolve.json)")
         meta = read_sealed_json("evolve run settings", meta_path, META_KEYS, META_OPTIONAL)
         system_toml = out / "system.toml"
-        if "system_sha256" in meta and system_toml.is_file() and file_digest(system_toml) != meta["system_sha256"]:
+        if "system_sha256" in meta and system_toml.is_file() and file_sha256(system_toml) != meta["system_sha256"]:
             raise RunDirError(f"{system_toml} is damaged or was edited: it is not the system the run started with "
                               f"(its SHA-256 is not the one in {meta_path.name})")
         es = load_evolve_system(system_toml)
@@ -187,7 +188,7 @@ def cmd_evolve(args) -> int:
         if not resume:
             out.mkdir(parents=True, exist_ok=True)
             atomic_write_text(out / "system.toml", es.raw_text)
-            meta["system_sha256"] = file_digest(out / "system.toml")
+            meta["system_sha256"] = file_sha256(out / "system.toml")
             write_sealed_json(out / "evolve.json", meta, indent=1)
         runs = make_systems(es, out, meta["models"], meta["realisations"], meta["settings"], resume)
         printed: dict[str, int] = {}

@@ -61,7 +61,8 @@ from taisph.evolve.collision import add_particle, colliding_pair, measure, repla
 from taisph.evolve.outcomes import merge_outcome, resolve_local
 from taisph.evolve.system import EvolveSystem
 from taisph.io.atomic import atomic_path, atomic_write_text
-from taisph.io.json_seal import file_digest, json_digest, read_sealed_json, write_sealed_json
+from taisph.io.digest import file_sha256
+from taisph.io.json_seal import json_digest, read_sealed_json, write_sealed_json
 from taisph.nbody.handoff import system_bodies
 from taisph.nbody.units import G_SI, M_SUN, YR
 
@@ -140,7 +141,7 @@ class SystemRun:
         binary = snaps / f"{k:05d}.bin"
         with atomic_path(binary) as tmp:
             self.sim.save_to_file(str(tmp))
-            bin_sha256 = file_digest(tmp)
+            bin_sha256 = file_sha256(tmp)
         names = [self.sim.particles[i].name for i in range(self.sim.N)]
         state = {"index": k, "t_yr": self.sim.t / YR, "next_k": self.next_k, "names": names,
                  "bodies": self.bodies, "n_collisions": len(self.ledger), "budget": self.budget,
@@ -186,7 +187,7 @@ class SystemRun:
         binary = js.with_suffix(".bin")
         if not binary.is_file():
             raise _Unusable(f"evolve snapshot {js}: its {binary.name} is missing")
-        if "bin_sha256" in state and file_digest(binary) != state["bin_sha256"]:
+        if "bin_sha256" in state and file_sha256(binary) != state["bin_sha256"]:
             raise _Unusable(f"evolve snapshot {binary} is damaged: its content does not match the SHA-256 in "
                             f"{js.name}")
         ledger = self._read_ledger(state["n_collisions"], js, state.get("ledger_sha256"))

@@ -15,7 +15,6 @@ before.  Cost: one hashing pass over the file (~1.3 GB/s here) at each write and
 
 from __future__ import annotations
 
-import hashlib
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -24,6 +23,7 @@ import h5py
 
 from taisph.errors import RunDirError
 from taisph.io.atomic import atomic_path
+from taisph.io.digest import file_sha256
 
 USERBLOCK = 512                         # bytes; HDF5 wants a power of two >= 512
 MAGIC = b"taisph sha256 "               # then 64 hex digits and a newline; the rest of the block is zeros
@@ -45,19 +45,10 @@ def write_sealed(path: Path | str) -> Iterator[h5py.File]:
         seal(tmp)
 
 
-def _digest(fh) -> str:
-    fh.seek(USERBLOCK)
-    h = hashlib.sha256()
-    while chunk := fh.read(1 << 24):
-        h.update(chunk)
-    return h.hexdigest()
-
-
 def seal(path: Path | str) -> None:
     """Write MAGIC and the SHA-256 of the HDF5 part into the user block of the closed file ``path``."""
+    digest = file_sha256(path, USERBLOCK)
     with open(path, "r+b") as fh:
-        digest = _digest(fh)
-        fh.seek(0)
         fh.write(MAGIC + digest.encode("ascii") + b"\n")
 
 
@@ -71,5 +62,5 @@ def check_seal(what: str, path: Path | str) -> None:
         if not head.startswith(MAGIC):
             raise RunDirError(f"{what} {path} is damaged or not a taisph HDF5 file (its first bytes are neither "
                               "taisph's seal nor HDF5's signature)")
-        if head[len(MAGIC):] != _digest(fh).encode("ascii") + b"\n":
+        if head[len(MAGIC):] != file_sha256(path, USERBLOCK).encode("ascii") + b"\n":
             raise RunDirError(f"{what} {path} is damaged: its content does not match the SHA-256 in its header")

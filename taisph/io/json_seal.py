@@ -28,15 +28,6 @@ def json_digest(obj) -> str:
     return hashlib.sha256(json.dumps(canonical, sort_keys=True).encode("ascii")).hexdigest()
 
 
-def file_digest(path: Path | str) -> str:
-    """SHA-256 of a file's bytes."""
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        while chunk := fh.read(1 << 24):
-            h.update(chunk)
-    return h.hexdigest()
-
-
 def write_sealed_json(path: Path | str, obj: dict, indent: int | None = None) -> None:
     """Write ``obj`` (a dict without :data:`SEAL_KEY`) atomically as JSON, with its digest under that key."""
     if SEAL_KEY in obj:

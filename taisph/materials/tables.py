@@ -95,6 +95,7 @@ import numpy as np
 
 from taisph.errors import ConfigError, ExtraMissingError
 from taisph.io.atomic import atomic_write_text
+from taisph.io.digest import file_sha256
 from taisph.sph.eos_table import increasing_nodes, read_table, resample_rho_T, write_table
 
 CONVERTER_VERSION = "1"
@@ -167,14 +168,6 @@ def resolve_source(source: str, needed_by: str = "", base: Path | None = None) -
         raise ConfigError(None, f"materials.{needed_by}.eos_source" if needed_by else "eos_source", source,
                           f"no such table file ({path})")
     return path.resolve()
-
-
-def file_sha256(path: str | Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 22), b""):
-            h.update(block)
-    return h.hexdigest()
 
 
 def read_sesame_style(path: str | Path) -> SourceTable:

@@ -80,7 +80,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from taisph.errors import ConfigError, ExtraMissingError
-from taisph.materials.tables import INSTALL_HINT, WOMA_PREFIX, WOMA_TABLES, cache_root, file_sha256, woma_data_dir
+from taisph.io.digest import file_sha256
+from taisph.materials.tables import INSTALL_HINT, WOMA_PREFIX, WOMA_TABLES, cache_root, woma_data_dir
 from taisph.setup.bodies import BodyParticles, _axial, _num, _vector, rotation_matrix
 from taisph.setup.shapes import Sphere
 from taisph.setup.spheroids import POTENTIAL_VERSION, corrected_spin, polar_radii
