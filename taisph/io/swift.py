@@ -119,6 +119,7 @@ from __future__ import annotations
 
 import importlib
 import math
+import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -293,12 +294,20 @@ SWIFT_KERNEL_GAMMA: dict[str, dict[int, float]] = {
 }
 
 
+#: the SI values a SWIFT unit of mass, length or time may take: wide enough for every unit system in use
+#: (an electron mass is 9e-31 kg, a Hubble time 4e17 s, a Gpc 3e25 m, 1e10 M_sun 2e40 kg), narrow enough that
+#: G's conversion (length^3) and the energies' (length^2 / time^2) stay finite in float64
+UNIT_RANGE = (1e-60, 1e60)
+
+
 def _si_factors(units_cgs: Sequence[float]) -> tuple[float, float, float]:
     """(kg, m, s) per file unit of mass, length and time; exactly 1.0 for SI."""
     u_m, u_l, u_t = (float(x) for x in units_cgs[:3])
     f = (u_m / _G_PER_KG, u_l / _CM_PER_M, u_t)
-    if not all(math.isfinite(x) and x > 0 for x in f):
-        raise SwiftFormatError(f"SWIFT units must be finite and > 0, got U_M = {u_m} g, U_L = {u_l} cm, U_t = {u_t} s")
+    lo, hi = UNIT_RANGE
+    if not all(lo <= x <= hi for x in f):
+        raise SwiftFormatError(f"SWIFT units must lie within [{lo:g}, {hi:g}] in SI, got U_M = {u_m} g, "
+                               f"U_L = {u_l} cm, U_t = {u_t} s")
     return f
 
 
@@ -607,8 +616,16 @@ def is_swift_file(path: Path | str) -> bool:
         return False
 
 
-def _scalar(value) -> float:
-    return float(np.asarray(value).reshape(-1)[0])
+def _scalar(value, where: str = "") -> float:
+    """The first number of an HDF5 attribute; SwiftFormatError naming ``where`` (file: group/key) if it is
+    empty, not a number or not finite."""
+    try:
+        x = float(np.asarray(value).reshape(-1)[0])
+    except (IndexError, TypeError, ValueError):
+        raise SwiftFormatError(f"{where} = {value!r}: not a number") from None
+    if not math.isfinite(x):
+        raise SwiftFormatError(f"{where} = {x!r}: not finite")
+    return x
 
 
 def _units_of(f: h5py.File, group: str, path: Path) -> tuple[float, float, float] | None:
@@ -616,7 +633,7 @@ def _units_of(f: h5py.File, group: str, path: Path) -> tuple[float, float, float
     if not isinstance(g, h5py.Group):
         return None
     try:
-        return tuple(_scalar(g.attrs[k]) for k in _UNIT_ATTRS[:3])  # type: ignore[return-value]
+        return tuple(_scalar(g.attrs[k], f"{path}: {group}/{k}") for k in _UNIT_ATTRS[:3])  # type: ignore[return-value]
     except KeyError as exc:
         raise SwiftFormatError(f"{path}: the {group} group lacks the attribute {exc.args[0]!r}") from None
 
@@ -677,10 +694,67 @@ def _read_with_swiftsimio(modules, path: Path, si) -> dict[str, np.ndarray | Non
         if not math.isclose(theirs, mine, rel_tol=1e-4):
             raise SwiftFormatError(f"{path}: PartType0/{name} is stored in {arr.units}, not in the {si_unit[name]} "
                                    "dimension of the Units group")
-        values = np.asarray(arr.value, dtype=np.float64)
-        out[name] = values if mine == 1.0 else values * mine
-    out["MaterialIDs"] = np.asarray(getattr(gas.material_ids, "value", gas.material_ids)).astype(np.int64)
-    out["ParticleIDs"] = np.asarray(getattr(gas.particle_ids, "value", gas.particle_ids)).astype(np.int64)
+        values = np.asarray(arr.value)
+        _check_numeric(path, name, values)
+        with np.errstate(over="ignore", invalid="ignore"):   # inf, which _checked_particles names
+            out[name] = values if mine == 1.0 else values.astype(np.float64) * mine
+    out["MaterialIDs"] = np.asarray(getattr(gas.material_ids, "value", gas.material_ids))
+    out["ParticleIDs"] = np.asarray(getattr(gas.particle_ids, "value", gas.particle_ids))
+    return out
+
+
+def _check_numeric(path: Path, name: str, arr: np.ndarray) -> None:
+    if arr.dtype.kind not in "iuf":
+        raise SwiftFormatError(f"{path}: PartType0/{name} holds {arr.dtype} values, not real numbers")
+
+
+#: the rows each PartType0 dataset must have (3: a vector), and the bound its values must keep
+_ROWS = {"Coordinates": 3, "Velocities": 3, "Masses": 1, "SmoothingLengths": 1, "InternalEnergies": 1,
+         "Densities": 1, "MaterialIDs": 1, "ParticleIDs": 1}
+_POSITIVE = ("Masses", "SmoothingLengths")
+_NON_NEGATIVE = ("Densities", "MaterialIDs", "ParticleIDs")
+#: the largest magnitude a value (and G) may have in SI, and the smallest a positive one: the fragment
+#: search forms (v^2 r)^2 and (2 G M)^2 in float64, finite for every pair within these bounds (a galaxy is
+#: 1e42 kg, the observable universe 1e27 m, an electron 9e-31 kg)
+MAGNITUDE = 1e50
+_ID_MAX = 2.0 ** 63 - 1024   # the largest float64 below int64's limit
+
+
+def _checked_particles(path: Path, data: dict, n: int) -> dict:
+    """The particle arrays of a SWIFT file (SI, float64; ids int64), each checked: one row (or 3-vector)
+    per particle, finite and within :data:`MAGNITUDE`, masses and smoothing lengths > 0, densities >= 0,
+    ids integers >= 0.  SwiftFormatError naming the dataset and the first bad row otherwise."""
+    out = {}
+    for name, width in _ROWS.items():
+        arr = data.get(name)
+        if arr is None:
+            out[name] = None
+            continue
+        arr = np.asarray(arr)
+        _check_numeric(path, name, arr)
+        want = (n, 3) if width == 3 else (n,)
+        if arr.shape != want:
+            raise SwiftFormatError(f"{path}: PartType0/{name} has shape {arr.shape}, expected {want} "
+                                   f"(PartType0/Masses holds {n} particles)")
+        values = arr.astype(np.float64)
+        is_id = name in ("MaterialIDs", "ParticleIDs")
+        with np.errstate(invalid="ignore"):
+            size = np.abs(values)
+            if is_id:
+                bad, need = ~(size <= _ID_MAX) | (values < 0) | (values != np.round(values)), \
+                    "an integer within [0, 2^63)"
+            elif name in _POSITIVE:
+                bad, need = ~((values >= 1 / MAGNITUDE) & (values <= MAGNITUDE)), \
+                    f"within [{1 / MAGNITUDE:g}, {MAGNITUDE:g}] in SI"
+            elif name in _NON_NEGATIVE:
+                bad, need = ~((values == 0) | ((values >= 1 / MAGNITUDE) & (values <= MAGNITUDE))), \
+                    f"0 or within [{1 / MAGNITUDE:g}, {MAGNITUDE:g}] in SI"
+            else:
+                bad, need = ~(size <= MAGNITUDE), f"finite, of magnitude <= {MAGNITUDE:g} in SI"
+        if bad.any():
+            row = int(np.argwhere(bad)[0][0])
+            raise SwiftFormatError(f"{path}: PartType0/{name} row {row} = {arr[row]!r}: must be {need}")
+        out[name] = arr.astype(np.int64) if is_id else values
     return out
 
 
@@ -690,8 +764,11 @@ def read_swift(path: Path | str, names: Mapping[int, tuple[str, bool]] | None = 
     ``names``: SWIFT id -> (material name, is water) for ids the table does not name as wanted (e.g. the
     custom Tillotson id 190 that ``taisph export-swift`` gave to ``ice``).
 
-    Raises :class:`SwiftFormatError` (one line, naming the file) for a file that is not SWIFT's or lacks
-    a dataset, and :class:`SwiftsimioMissingError` for a snapshot when swiftsimio is not installed.
+    Raises :class:`SwiftFormatError` (one line, naming the file and what is wrong in it) for a file that is
+    not SWIFT's, lacks a dataset, has a header value that is not a finite number, units outside
+    :data:`UNIT_RANGE`, particle data that fail :func:`_checked_particles`, or that swiftsimio cannot read;
+    :class:`SwiftsimioMissingError` for a snapshot when swiftsimio is not installed.  Warnings swiftsimio
+    gives while it reads become notes.
     """
     path = Path(path)
     if not path.is_file():
@@ -712,23 +789,36 @@ def read_swift(path: Path | str, names: Mapping[int, tuple[str, bool]] | None = 
             si = _si_factors(units)
         except SwiftFormatError as exc:
             raise SwiftFormatError(f"{path}: {exc}") from None
-        a = _scalar(hdr["Scale-factor"]) if "Scale-factor" in hdr else 1.0
+        def header(key: str, default: float | None = None) -> float:
+            if key not in hdr:
+                if default is None:
+                    raise SwiftFormatError(f"{path}: Header lacks {key}")
+                return default
+            return _scalar(hdr[key], f"{path}: Header/{key}")
+
+        a = header("Scale-factor", 1.0)
         if a != 1.0:
             raise SwiftFormatError(f"{path}: Header/Scale-factor = {a:g}: a cosmological snapshot; taisph reads "
                                    "non-cosmological (planetary) runs only")
-        dim = int(_scalar(hdr["Dimension"])) if "Dimension" in hdr else 3
-        if "BoxSize" not in hdr:
-            raise SwiftFormatError(f"{path}: Header lacks BoxSize")
-        box_file = float(np.asarray(hdr["BoxSize"], dtype=np.float64).reshape(-1)[0])
-        time_file = _scalar(hdr["Time"]) if "Time" in hdr else 0.0
+        dim = header("Dimension", 3)
+        if dim not in (1, 2, 3):
+            raise SwiftFormatError(f"{path}: Header/Dimension = {dim:g}: must be 1, 2 or 3")
+        dim = int(dim)
+        box_file = header("BoxSize")
+        if box_file <= 0:
+            raise SwiftFormatError(f"{path}: Header/BoxSize = {box_file:g}: must be > 0")
+        time_file = header("Time", 0.0)
         part = f["PartType0"]
         for name in _NEEDED:
             if _dataset(part, name) is None:
                 raise SwiftFormatError(f"{path}: PartType0 lacks the dataset {name!r} needed for fragment analysis")
-        n_file = _dataset(part, "Masses").shape[0]
+        shape = _dataset(part, "Masses").shape
+        if len(shape) != 1:
+            raise SwiftFormatError(f"{path}: PartType0/Masses has shape {shape}: expected one mass per particle")
+        n_file = shape[0]
         if "NumPart_Total" in hdr:
-            high = np.asarray(hdr["NumPart_Total_HighWord"]).reshape(-1) if "NumPart_Total_HighWord" in hdr else [0]
-            n_total = int(np.asarray(hdr["NumPart_Total"]).reshape(-1)[0]) + (int(high[0]) << 32)
+            high = header("NumPart_Total_HighWord", 0.0)
+            n_total = int(header("NumPart_Total")) + (int(high) << 32)
             if n_total != n_file:
                 raise SwiftFormatError(f"{path}: holds {n_file} of the {n_total} gas particles of Header/NumPart_Total "
                                        "(one piece of a snapshot split over files: give the virtual or combined file)")
@@ -736,12 +826,21 @@ def read_swift(path: Path | str, names: Mapping[int, tuple[str, bool]] | None = 
         kernel_gamma = None
         hs = f.get("HydroScheme")
         if isinstance(hs, h5py.Group) and "Kernel gamma" in hs.attrs:
-            kernel_gamma = _scalar(hs.attrs["Kernel gamma"])
+            kernel_gamma = _scalar(hs.attrs["Kernel gamma"], f"{path}: HydroScheme/Kernel gamma")
+            if kernel_gamma <= 0:
+                raise SwiftFormatError(f"{path}: HydroScheme/Kernel gamma = {kernel_gamma:g}: must be > 0")
         G = None
         pc = f.get("PhysicalConstants/InternalUnits")
         if isinstance(pc, h5py.Group) and "newton_G" in pc.attrs and internal is not None:
-            fm, fl, ft = _si_factors(internal)
-            G = _scalar(pc.attrs["newton_G"]) * fl ** 3 / (fm * ft ** 2)
+            try:
+                fm, fl, ft = _si_factors(internal)
+            except SwiftFormatError as exc:
+                raise SwiftFormatError(f"{path}: InternalCodeUnits: {exc}") from None
+            G = _scalar(pc.attrs["newton_G"], f"{path}: PhysicalConstants/InternalUnits/newton_G") \
+                * fl ** 3 / (fm * ft ** 2)
+            if not 1 / MAGNITUDE <= G <= MAGNITUDE:
+                raise SwiftFormatError(f"{path}: PhysicalConstants/InternalUnits/newton_G gives G = {G:g} in SI: "
+                                       f"must be within [{1 / MAGNITUDE:g}, {MAGNITUDE:g}]")
         if not snapshot_like:
             raw = {name: (None if _dataset(part, name) is None else np.asarray(_dataset(part, name)[()]))
                    for name in (*_NEEDED, "InternalEnergies", "Densities", "ParticleIDs")}
@@ -750,21 +849,34 @@ def read_swift(path: Path | str, names: Mapping[int, tuple[str, bool]] | None = 
         if modules is None:
             raise SwiftsimioMissingError(f"{path}: reading a SWIFT snapshot needs swiftsimio, the optional extra "
                                          "'swift': pip install \"taisph[swift]\"")
-        data = _read_with_swiftsimio(modules, path, si)
+        try:
+            with warnings.catch_warnings(record=True) as caught:   # notes, not lines of their own
+                warnings.simplefilter("always")
+                data = _read_with_swiftsimio(modules, path, si)
+        except SwiftFormatError:
+            raise
+        except Exception as exc:   # swiftsimio's own reading of a malformed file: any of its errors
+            raise SwiftFormatError(f"{path}: swiftsimio cannot read it ({type(exc).__name__}: "
+                                   f"{' '.join(str(exc).split())})") from None
+        notes.extend(f"swiftsimio: {' '.join(str(w.message).split())}" for w in caught)
         reader = "swiftsimio"
     else:
         notes.append("read with h5py: the datasets carry no unit attributes (an initial-conditions file), which "
                      "swiftsimio needs; units from the Units group")
-        data = {name: (None if raw[name] is None else _to_si(raw[name], name, si)) for name in _DIMENSIONS
-                if name in raw}
-        data["MaterialIDs"] = raw["MaterialIDs"].astype(np.int64)
-        data["ParticleIDs"] = None if raw["ParticleIDs"] is None else raw["ParticleIDs"].astype(np.int64)
+        for name, arr in raw.items():
+            if arr is not None:
+                _check_numeric(path, name, arr)
+        with np.errstate(over="ignore", invalid="ignore"):   # an overflow is inf, which the check below names
+            data = {name: (None if raw[name] is None else _to_si(raw[name], name, si)) for name in _DIMENSIONS
+                    if name in raw}
+        data["MaterialIDs"] = raw["MaterialIDs"]
+        data["ParticleIDs"] = raw["ParticleIDs"]
         reader = "h5py"
-    x = np.asarray(data["Coordinates"]).reshape(-1, 3)
-    n = x.shape[0]
+    data = _checked_particles(path, data, n_file)
     box = box_file * si[1]
-    x = (x - 0.5 * box)[:, :dim]
-    v = np.asarray(data["Velocities"]).reshape(n, 3)[:, :dim]
+    x = (data["Coordinates"] - 0.5 * box)[:, :dim]
+    v = data["Velocities"][:, :dim]
+    n = n_file
     if kernel_gamma is None:
         kernel_gamma = SWIFT_KERNEL_GAMMA["cubic_spline"][dim]
         notes.append(f"no HydroScheme/Kernel gamma: h converted with the cubic spline's gamma = {kernel_gamma}")
