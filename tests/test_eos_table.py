@@ -161,10 +161,14 @@ def test_relative_table_path_is_stored_absolute_in_the_resolved_scenario(tmp_pat
 
 
 def _bad(tmp_path, **datasets):
+    """A table file of ``datasets`` (a value of None: a group of that name instead of a dataset)."""
     path = tmp_path / "bad.h5"
     with h5py.File(path, "w") as f:
         for k, v in datasets.items():
-            f[k] = v
+            if v is None:
+                f.create_group(k)
+            else:
+                f[k] = v
     return path
 
 
@@ -175,6 +179,13 @@ def _bad(tmp_path, **datasets):
     ({"rho": [1.0, 2.0], "u": [0.0, 1.0], "p": np.zeros((2, 3))}, "expected (len(rho), len(u))"),
     ({"rho": [1.0, 2.0], "u": [0.0, 1.0], "p": [[0.0, np.nan], [1.0, 2.0]]}, "not finite at rho = 1"),
     ({"rho": [1.0, 2.0], "u": [0.0, 1.0], "p": np.zeros((2, 2)), "cs": -np.ones((2, 2))}, "negative"),
+    # found by a structural fuzz of a tabulated basalt (a scratch script: 1,800 tables, datasets deleted,
+    # reshaped, retyped, cut, given NaN or huge values): a traceback or a numpy warning before
+    ({"rho": [1.0, 2.0], "u": [0.0, 1.0], "p": np.zeros((2, 2)), "cs": None}, "cs is not a dataset"),
+    ({"rho": [1.0, 2.0], "u": [0.0, 1.0], "p": np.zeros((2, 2), np.complex64)}, "complex64 values, not real"),
+    ({"rho": np.array([b"1", b"2"]), "u": [0.0, 1.0], "p": np.zeros((2, 2))}, "|S1 values, not real"),
+    ({"rho": [1.0, 2.0], "u": [0.0, 1.0], "p": [[0.0, 1e308], [1.0, 2.0]]}, "beyond ±1e+50 at rho = 1"),
+    ({"rho": [0.0, 1e-300], "u": [0.0, 1.0], "p": np.zeros((2, 2))}, "steps >= 1e-50"),
 ])
 def test_bad_table_names_key_and_file(tmp_path, datasets, fragment):
     path = _bad(tmp_path, **datasets)

@@ -107,6 +107,12 @@ def _bilinear_np(tab: EosTable, rho: float, u: float) -> tuple[float, float, flo
     return p, dpdr, dpdu
 
 
+#: the magnitude no table value may exceed and the smallest axis step (SI): the loader's and the kernels'
+#: slopes (Δp/Δρ times ρ₀ for the bulk modulus) stay finite in float64; real tables stay far inside
+#: (ANEOS/SESAME: ρ < 1e6 kg/m³, u < 1e13 J/kg, p < 1e16 Pa)
+TABLE_MAGNITUDE = 1e50
+
+
 def read_table(path: str | Path, key: str = "eos_table", source: str | None = None) -> EosTable:
     """Read and check an EOS table file; errors name the scenario/material ``source``, ``key`` and path."""
     path = Path(path).expanduser().resolve()
@@ -127,13 +133,20 @@ def _read_cached(path: str, stamp: tuple[int, int] | None, key: str, source: str
         raise err("no such table file")
     try:
         with h5py.File(p, "r") as f:
-            missing = [d for d in ("rho", "u", "p") if d not in f]
+            missing = [d for d in ("rho", "u", "p") if not isinstance(f.get(d), h5py.Dataset)]
             if missing:
                 raise err(f"table lacks dataset(s) {', '.join(missing)} (needs rho, u, p; cs optional)")
-            rho = np.asarray(f["rho"][()], dtype=np.float64)
-            u = np.asarray(f["u"][()], dtype=np.float64)
-            pres = np.asarray(f["p"][()], dtype=np.float64)
-            cs = np.asarray(f["cs"][()], dtype=np.float64) if "cs" in f else None
+            if "cs" in f and not isinstance(f["cs"], h5py.Dataset):
+                raise err("table's cs is not a dataset")
+
+            def real(name: str) -> np.ndarray:
+                raw = np.asarray(f[name][()])
+                if raw.dtype.kind not in "iuf":
+                    raise err(f"dataset {name} holds {raw.dtype} values, not real numbers")
+                return raw.astype(np.float64)
+
+            rho, u, pres = real("rho"), real("u"), real("p")
+            cs = real("cs") if "cs" in f else None
     except OSError as exc:
         raise err(f"not a readable HDF5 file ({exc})") from None
     for name, axis in (("rho", rho), ("u", u)):
@@ -141,6 +154,8 @@ def _read_cached(path: str, stamp: tuple[int, int] | None, key: str, source: str
             raise err(f"dataset {name} must be 1-D with at least 2 values, has shape {axis.shape}")
         if not np.all(np.isfinite(axis)) or not np.all(np.diff(axis) > 0):
             raise err(f"dataset {name} must be finite and strictly increasing")
+        if np.abs(axis).max() > TABLE_MAGNITUDE or np.diff(axis).min() < 1 / TABLE_MAGNITUDE:
+            raise err(f"dataset {name} must lie within ±{TABLE_MAGNITUDE:g} with steps >= {1 / TABLE_MAGNITUDE:g}")
     if rho[0] < 0:
         raise err(f"dataset rho starts at {rho[0]}: densities must be >= 0")
     for name, arr in (("p", pres), ("cs", cs)):
@@ -149,10 +164,11 @@ def _read_cached(path: str, stamp: tuple[int, int] | None, key: str, source: str
         if arr.shape != (rho.size, u.size):
             raise err(f"dataset {name} has shape {arr.shape}, expected (len(rho), len(u)) = "
                       f"({rho.size}, {u.size})")
-        bad = np.argwhere(~np.isfinite(arr))
-        if bad.size:
-            i, j = bad[0]
-            raise err(f"dataset {name} is not finite at rho = {rho[i]:.6g}, u = {u[j]:.6g}")
+        for bad, what in ((~np.isfinite(arr), "is not finite"),
+                          (~(np.abs(arr) <= TABLE_MAGNITUDE), f"is beyond ±{TABLE_MAGNITUDE:g}")):
+            if bad.any():
+                i, j = np.argwhere(bad)[0]
+                raise err(f"dataset {name} {what} at rho = {rho[i]:.6g}, u = {u[j]:.6g}")
     if cs is not None and np.any(cs < 0):
         raise err("dataset cs has negative sound speeds")
     digest = hashlib.sha256(p.read_bytes()).hexdigest()
