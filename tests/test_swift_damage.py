@@ -3,11 +3,13 @@ dataset or attribute deleted, an attribute set to an empty array, a string, NaN 
 reshaped, cut, retyped (int16, float16, complex, bytes) or given a NaN, inf, huge, tiny or negative value --
 ends in exit 0, or in one line naming the file (and the dataset or attribute) and exit 2.
 
-Before the checks of ``taisph.io.swift.read_swift`` a scratch run of this fuzzer (1,500 files) ended in
-tracebacks from numpy (shapes that do not broadcast, ``cannot reshape``), h5py (``KeyError`` for a deleted
-``Units`` group read by swiftsimio), swiftsimio (``AttributeError`` for a deleted unit exponent, the truth
-value of an array), Python (``OverflowError`` from units of 1e300 cm) and scipy (an overflow in the k-d
-tree for a coordinate of 1e308), or in numpy warnings before the result (NaN values, overflows).
+Before the checks of ``taisph.io.swift.read_swift``, the first run of a scratch version of this fuzzer
+ended seven of its first few dozen files in tracebacks: from numpy (shapes that do not broadcast, "cannot
+reshape"), h5py (``KeyError`` for a deleted ``Units`` group, read by swiftsimio) and swiftsimio
+(``AttributeError`` for a deleted unit exponent, "the truth value of an array"); later cases found
+``OverflowError`` (units of 1e300 cm), an overflow inside scipy's k-d tree (a coordinate of 1e308), and
+numpy warnings printed before a result (NaN values, overflows).  After the fixes ~6,000 scratch cases
+over 22 seeds and both readers gave none.
 """
 
 from __future__ import annotations

@@ -616,7 +616,7 @@ def is_swift_file(path: Path | str) -> bool:
         return False
 
 
-def _scalar(value, where: str = "") -> float:
+def _scalar(value, where: str) -> float:
     """The first number of an HDF5 attribute; SwiftFormatError naming ``where`` (file: group/key) if it is
     empty, not a number or not finite."""
     try:
