@@ -106,6 +106,7 @@ class SystemRun:
     error: str | None = None
     wall_s: float = 0.0
     notes: list[str] = field(default_factory=list)  # what a resume found damaged (load_last)
+    _ledger_digest: tuple[int, str] = field(default=(-1, ""), repr=False)  # (entries, SHA-256) of the ledger
 
     @property
     def label(self) -> str:
@@ -143,10 +144,12 @@ class SystemRun:
             self.sim.save_to_file(str(tmp))
             bin_sha256 = file_sha256(tmp)
         names = [self.sim.particles[i].name for i in range(self.sim.N)]
+        if self._ledger_digest[0] != len(self.ledger):   # the ledger only grows: hashed once per collision
+            self._ledger_digest = (len(self.ledger), json_digest(self.ledger))
         state = {"index": k, "t_yr": self.sim.t / YR, "next_k": self.next_k, "names": names,
                  "bodies": self.bodies, "n_collisions": len(self.ledger), "budget": self.budget,
                  "orbits": self._orbits(), "wall_s": self.wall_s, "bin_sha256": bin_sha256,
-                 "ledger_sha256": json_digest(self.ledger)}
+                 "ledger_sha256": self._ledger_digest[1]}
         write_sealed_json(snaps / f"{k:05d}.json", state)
         self.snap_index = k
         self.sim = self._load_binary(binary, names)
@@ -196,6 +199,7 @@ class SystemRun:
         except (RuntimeError, ValueError, OSError, IndexError) as exc:   # an unsealed snapshot of before
             raise _Unusable(f"evolve snapshot {binary} cannot be read by REBOUND ({exc})") from None
         self.sim, self.bodies, self.budget, self.ledger = sim, state["bodies"], state["budget"], ledger
+        self._ledger_digest = (-1, "")
         self.snap_index, self.next_k = state["index"], state["next_k"]
         self.wall_s = state.get("wall_s", 0.0)
         self.state = "done" if self.t_yr >= self.settings["years"] * (1 - 1e-12) else "integrating"
