@@ -15,6 +15,7 @@ import argparse
 import contextlib
 import io
 import os
+import warnings
 from pathlib import Path
 
 import pytest
@@ -91,12 +92,15 @@ def command_lines(draw) -> list[str]:
 
 def _check(workdir: Path, argv: list[str]) -> None:
     out, err = io.StringIO(), io.StringIO()
-    with _chdir(workdir), contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+    with _chdir(workdir), contextlib.redirect_stdout(out), contextlib.redirect_stderr(err), \
+            warnings.catch_warnings(record=True) as caught:   # pytest would take them off stderr
+        warnings.simplefilter("always")
         try:
             rc = main(argv)
         except SystemExit as exc:      # --help
             rc = exc.code
     lines = [ln for ln in err.getvalue().splitlines() if ln.strip() and not ln.startswith("[Taichi]")]
+    assert not [w for w in caught if issubclass(w.category, RuntimeWarning)], (argv, [str(w.message) for w in caught])
     assert rc in (0, 2), (argv, rc, lines)
     if rc == 2:
         assert len(lines) == 1 and lines[0].startswith("taisph: error:"), (argv, lines)

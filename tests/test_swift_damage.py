@@ -101,9 +101,12 @@ def _check(snapshots, tmp: Path, data) -> None:
         warnings.simplefilter("ignore")                 # the damage's own casts (complex to real)
         changes = [_mutate(f, data) for _ in range(data.draw(st.integers(1, 3)))]
     out, err = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err), \
+            warnings.catch_warnings(record=True) as caught:   # pytest would take them off stderr
+        warnings.simplefilter("always")
         rc = main(["fragments", str(path), "--format", "swift", "--out", str(tmp / "tables")])
     lines = [ln for ln in err.getvalue().splitlines() if ln.strip() and not ln.startswith("[Taichi]")]
+    assert not [w for w in caught if issubclass(w.category, RuntimeWarning)], (changes, [str(w.message) for w in caught])
     assert rc in (0, 2), (changes, lines)
     if rc == 2:
         assert len(lines) == 1 and lines[0].startswith("taisph: error:") and str(path) in lines[0], (changes, lines)
@@ -138,7 +141,7 @@ def test_named_faults_are_one_line(snapshots, tmp_path, capsys, change, words) -
 @pytest.mark.parametrize("name, value, words", [
     ("Coordinates", 1e308, ["PartType0/Coordinates row 3", "magnitude <= 1e+50"]),
     ("Masses", np.nan, ["PartType0/Masses row 3", "within [1e-50, 1e+50]"]),
-    ("Densities", 1e-300, ["PartType0/Densities row 3", "0 or within"]),
+    ("Densities", 0.0, ["PartType0/Densities row 3", "within [1e-50, 1e+50]"]),   # volumes m / rho
     ("MaterialIDs", -1, ["PartType0/MaterialIDs row 3", "an integer within [0, 2^63)"]),
 ])
 def test_bad_values_name_the_dataset_and_row(snapshots, tmp_path, capsys, name, value, words) -> None:

@@ -711,8 +711,7 @@ def _check_numeric(path: Path, name: str, arr: np.ndarray) -> None:
 #: the rows each PartType0 dataset must have (3: a vector), and the bound its values must keep
 _ROWS = {"Coordinates": 3, "Velocities": 3, "Masses": 1, "SmoothingLengths": 1, "InternalEnergies": 1,
          "Densities": 1, "MaterialIDs": 1, "ParticleIDs": 1}
-_POSITIVE = ("Masses", "SmoothingLengths")
-_NON_NEGATIVE = ("Densities", "MaterialIDs", "ParticleIDs")
+_POSITIVE = ("Masses", "SmoothingLengths", "Densities")   # the aggregates' volumes are m / rho
 #: the largest magnitude a value (and G) may have in SI, and the smallest a positive one: the fragment
 #: search forms (v^2 r)^2 and (2 G M)^2 in float64, finite for every pair within these bounds (a galaxy is
 #: 1e42 kg, the observable universe 1e27 m, an electron 9e-31 kg)
@@ -722,8 +721,8 @@ _ID_MAX = 2.0 ** 63 - 1024   # the largest float64 below int64's limit
 
 def _checked_particles(path: Path, data: dict, n: int) -> dict:
     """The particle arrays of a SWIFT file (SI, float64; ids int64), each checked: one row (or 3-vector)
-    per particle, finite and within :data:`MAGNITUDE`, masses and smoothing lengths > 0, densities >= 0,
-    ids integers >= 0.  SwiftFormatError naming the dataset and the first bad row otherwise."""
+    per particle, finite and within :data:`MAGNITUDE`, masses, smoothing lengths and densities > 0, ids
+    integers >= 0.  SwiftFormatError naming the dataset and the first bad row otherwise."""
     out = {}
     for name, width in _ROWS.items():
         arr = data.get(name)
@@ -746,9 +745,6 @@ def _checked_particles(path: Path, data: dict, n: int) -> dict:
             elif name in _POSITIVE:
                 bad, need = ~((values >= 1 / MAGNITUDE) & (values <= MAGNITUDE)), \
                     f"within [{1 / MAGNITUDE:g}, {MAGNITUDE:g}] in SI"
-            elif name in _NON_NEGATIVE:
-                bad, need = ~((values == 0) | ((values >= 1 / MAGNITUDE) & (values <= MAGNITUDE))), \
-                    f"0 or within [{1 / MAGNITUDE:g}, {MAGNITUDE:g}] in SI"
             else:
                 bad, need = ~(size <= MAGNITUDE), f"finite, of magnitude <= {MAGNITUDE:g} in SI"
         if bad.any():
@@ -827,8 +823,9 @@ def read_swift(path: Path | str, names: Mapping[int, tuple[str, bool]] | None = 
         hs = f.get("HydroScheme")
         if isinstance(hs, h5py.Group) and "Kernel gamma" in hs.attrs:
             kernel_gamma = _scalar(hs.attrs["Kernel gamma"], f"{path}: HydroScheme/Kernel gamma")
-            if kernel_gamma <= 0:
-                raise SwiftFormatError(f"{path}: HydroScheme/Kernel gamma = {kernel_gamma:g}: must be > 0")
+            if not 1.0 <= kernel_gamma <= 4.0:   # H/h of every SWIFT kernel lies within 1.5-2.5
+                raise SwiftFormatError(f"{path}: HydroScheme/Kernel gamma = {kernel_gamma:g}: must lie within "
+                                       "[1, 4] (H/h of SWIFT's kernels: 1.5-2.5)")
         G = None
         pc = f.get("PhysicalConstants/InternalUnits")
         if isinstance(pc, h5py.Group) and "newton_G" in pc.attrs and internal is not None:
