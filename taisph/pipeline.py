@@ -68,7 +68,7 @@ from taisph.errors import ConfigError, RunDirError
 from taisph.io.atomic import atomic_directory, atomic_path, is_temp_file, recover_directory
 from taisph.io.conserved import ConservedLog
 from taisph.io.digest import file_sha256
-from taisph.io.snapshots import list_snapshots, read_snapshot_attrs, snapshot_index
+from taisph.io.snapshots import last_snapshot_time, list_snapshots, read_snapshot_attrs, snapshot_index
 from taisph.nbody import handoff, run_nbody
 from taisph.nbody.report import report_text
 from taisph.nbody.system import PRESET_DIR, CollisionOrbit, available_presets, load_system
@@ -251,17 +251,10 @@ def _first_difference(a, b, prefix: str = "") -> tuple[str, object, object] | No
     return None if a == b else (prefix, a, b)
 
 
-def snapshot_time(path: Path) -> float:
-    return float(read_snapshot_attrs(path)["time"])
-
-
 def sph_finished(run_dir: Path, end_time: float) -> bool:
     """True if ``run_dir`` holds a snapshot at ``end_time`` (relative tolerance 1e-9)."""
-    try:
-        snaps = list_snapshots(run_dir)
-    except RunDirError:
-        return False
-    return bool(snaps) and snapshot_time(snaps[-1]) >= end_time * (1.0 - 1e-9)
+    t_last = last_snapshot_time(run_dir)
+    return t_last is not None and t_last >= end_time * (1.0 - 1e-9)
 
 
 def resolve_system_path(system: str, scenario_file: Path | None) -> str:

@@ -172,6 +172,16 @@ def read_snapshot_attrs(path: Path | str) -> dict[str, object]:
     return _read_checked(path, _attrs)
 
 
+def last_snapshot_time(run_dir: Path | str) -> float | None:
+    """Time of the last snapshot of ``run_dir``; None if it has none (or no snapshot directory).  A damaged
+    last snapshot is a RunDirError (:func:`read_snapshot_attrs`)."""
+    try:
+        snaps = list_snapshots(run_dir)
+    except RunDirError:
+        return None
+    return float(read_snapshot_attrs(snaps[-1])["time"]) if snaps else None
+
+
 def list_snapshots(run_dir: Path | str) -> list[Path]:
     """All snapshots of ``run_dir``, sorted by output index; temporary files are ignored.
 

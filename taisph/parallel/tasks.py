@@ -32,7 +32,7 @@ from taisph.config import Scenario, load_scenario
 from taisph.config.loader import read_toml, validate_scenario
 from taisph.errors import RunDirError
 from taisph.io.json_seal import read_sealed_cache, write_sealed_json
-from taisph.io.snapshots import list_snapshots, read_snapshot_attrs
+from taisph.io.snapshots import last_snapshot_time
 from taisph.run import Runner
 
 SUMMARY = "task.json"
@@ -61,17 +61,6 @@ def _differences(a, b, prefix: str = "") -> list[str]:
             out += _differences(x, y, f"{prefix}.{i}")
         return out
     return [] if a == b else [prefix]
-
-
-def last_snapshot_time(run_dir: Path) -> float | None:
-    """Time of the last snapshot of ``run_dir``, None if it has none."""
-    try:
-        snaps = list_snapshots(run_dir)
-    except RunDirError:
-        return None
-    if not snaps:
-        return None
-    return float(read_snapshot_attrs(snaps[-1])["time"])
 
 
 def run_scenario(scenario_path: str | Path, run_dir: str | Path, overrides: list[str] | None = None, *,
@@ -138,4 +127,4 @@ def run_scenario(scenario_path: str | Path, run_dir: str | Path, overrides: list
     return summary
 
 
-__all__ = ["SUMMARY", "last_snapshot_time", "run_scenario"]
+__all__ = ["SUMMARY", "run_scenario"]
