@@ -364,13 +364,13 @@ class Runner:
         if run_dir.exists() and not run_dir.is_dir():
             raise RunDirError(f"run directory {run_dir} is a file, not a directory: give another --out")
         existing = run_dir.is_dir() and any(run_dir.iterdir())
-        if existing and not overwrite and not (run_dir / "checkpoint.h5").is_file():
+        if existing and not overwrite:
+            if (run_dir / "checkpoint.h5").is_file():
+                raise RunDirError(f"run directory {run_dir} is not empty: continue it with "
+                                  f"'taisph run --resume {run_dir}', or pass --overwrite")
             raise RunDirError(f"run directory {run_dir} is not empty but holds no checkpoint (a run stopped "
                               "before its first output, or other files): pass --overwrite to start it again, "
                               "or give another --out")
-        if existing and not overwrite:
-            raise RunDirError(f"run directory {run_dir} is not empty: continue it with "
-                              f"'taisph run --resume {run_dir}', or pass --overwrite")
         check_size(scenario, str(path), max_particles)
         runner = cls(scenario, run_dir, source=str(path))
         sim = runner.sim
