@@ -199,7 +199,7 @@ class SystemRun:
         except (RuntimeError, ValueError, OSError, IndexError) as exc:   # an unsealed snapshot of before
             raise _Unusable(f"evolve snapshot {binary} cannot be read by REBOUND ({exc})") from None
         self.sim, self.bodies, self.budget, self.ledger = sim, state["bodies"], state["budget"], ledger
-        self._ledger_digest = (-1, "")
+        self._ledger_digest = (len(ledger), state["ledger_sha256"]) if "ledger_sha256" in state else (-1, "")
         self.snap_index, self.next_k = state["index"], state["next_k"]
         self.wall_s = state.get("wall_s", 0.0)
         self.state = "done" if self.t_yr >= self.settings["years"] * (1 - 1e-12) else "integrating"
