@@ -35,14 +35,14 @@ def write_sealed_json(path: Path | str, obj: dict, indent: int | None = None) ->
     atomic_write_text(Path(path), json.dumps({**obj, SEAL_KEY: json_digest(obj)}, indent=indent))
 
 
-def read_sealed_json(what: str, path: Path | str, required: tuple[str, ...] = (),
-                     optional: tuple[str, ...] | None = None) -> dict:
+def read_sealed_json(what: str, path: Path | str, required: tuple[str, ...],
+                     optional: tuple[str, ...] = ()) -> dict:
     """The object of a JSON file written by :func:`write_sealed_json`, its seal removed and checked.
 
     RunDirError (one line naming ``what`` and ``path``) if the file cannot be read, is not a JSON object,
-    does not match its seal, lacks one of the ``required`` keys or, where ``optional`` is given, holds a
-    key that is neither required nor optional.  A file without a seal is not checked against one; the
-    key check still catches a seal whose own name was damaged.
+    does not match its seal, lacks one of the ``required`` keys or holds a key that is neither required
+    nor ``optional``.  A file without a seal is not checked against one; the key check still catches a
+    seal whose own name was damaged.
     """
     try:
         obj = json.loads(Path(path).read_bytes())
@@ -58,10 +58,9 @@ def read_sealed_json(what: str, path: Path | str, required: tuple[str, ...] = ()
     missing = [k for k in required if k not in obj]
     if missing:
         raise RunDirError(f"{what} {path} is damaged: it lacks the key {missing[0]!r}")
-    if optional is not None:
-        unknown = sorted(set(obj) - set(required) - set(optional))
-        if unknown:
-            raise RunDirError(f"{what} {path} is damaged: it holds an unknown key {unknown[0]!r}")
+    unknown = sorted(set(obj) - set(required) - set(optional))
+    if unknown:
+        raise RunDirError(f"{what} {path} is damaged: it holds an unknown key {unknown[0]!r}")
     return obj
 
 
@@ -71,6 +70,6 @@ def read_sealed_cache(what: str, path: Path | str, keys: tuple[str, ...]) -> dic
     if not Path(path).is_file():
         return None
     try:
-        return read_sealed_json(what, path, keys, optional=())
+        return read_sealed_json(what, path, keys)
     except RunDirError:
         return None
