@@ -34,7 +34,6 @@ from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
 
-import h5py
 import numpy as np
 import tomli_w
 from rich.live import Live
@@ -45,8 +44,8 @@ from taisph.config.loader import apply_overrides, parse_value, read_toml, valida
 from taisph.errors import ConfigError, RunDirError, StateError
 from taisph.io import (
     ConservedLog,
-    atomic_path,
     atomic_write_text,
+    hdf5,
     read_checkpoint,
     write_checkpoint,
     write_snapshot,
@@ -336,6 +335,7 @@ class Runner:
         self.initial: dict[str, float] | None = None
         self.scales: dict[str, float] = {}
         self.notes: list[str] = []   # one-line remarks for the user (damaged snapshots moved, resume changes)
+        self.checkpointed: tuple[float, int] | None = None   # (t, step) of the checkpoint on disk
 
     def _schedule(self) -> None:
         sim_cfg = self.scenario.simulation
@@ -398,8 +398,11 @@ class Runner:
         except OSError as exc:
             if created:
                 shutil.rmtree(run_dir, ignore_errors=True)
+            again = "nothing was kept: run the same command again" if created else \
+                "run it again with --overwrite"
             raise RunDirError(f"cannot write the run directory {run_dir}: {exc.strerror or exc}"
-                              f"{f' ({exc.filename})' if exc.filename else ''}") from None
+                              f"{f' ({exc.filename})' if exc.filename else ''}; {again} once the file "
+                              "system takes it") from None
         except BaseException:
             if created:
                 shutil.rmtree(run_dir, ignore_errors=True)
@@ -419,6 +422,7 @@ class Runner:
         runner = cls(scenario, run_dir, source=str(scen_file))
         arrays, meta = read_checkpoint(run_dir / "checkpoint.h5")
         runner.sim.restore(arrays, meta["simulation"])
+        runner.checkpointed = (runner.sim.t, runner.sim.step_count)
         runner.next_output = int(meta["next_output"])
         runner.initial = meta.get("initial")
         runner.scales = meta.get("scales", {})
@@ -469,7 +473,16 @@ class Runner:
         meta = {"simulation": self.sim.checkpoint_meta(), "next_output": self.next_output,
                 "initial": self.initial, "scales": self.scales, "output_origin": list(self.output_origin)}
         write_checkpoint(self.run_dir / "checkpoint.h5", self.sim.checkpoint_arrays(), meta)
+        self.checkpointed = (self.sim.t, self.sim.step_count)
         self._last_ckpt_wall = time.time()
+
+    def _write_failed_message(self, exc: OSError) -> str:
+        what = f"cannot write {exc.filename}" if exc.filename else f"cannot write to {self.run_dir}"
+        kept = "" if self.checkpointed is None else \
+            f" at t = {self.checkpointed[0]:.6g} s (step {self.checkpointed[1]})"
+        return (f"{what}: {exc.strerror or exc}; the run directory keeps its last checkpoint{kept} and every "
+                f"file written before, each whole: free space, then continue with "
+                f"'taisph run --resume {self.run_dir}'")
 
     def conservation_errors(self) -> dict[str, float]:
         row = self.sim.conserved()
@@ -527,6 +540,8 @@ class Runner:
         except KeyboardInterrupt:
             self._checkpoint()
             raise
+        except OSError as exc:   # a full disk, a quota, a failing device: every file written so far is whole
+            raise RunDirError(self._write_failed_message(exc)) from exc
         wall = time.time() - wall0
         steps = sim.step_count - steps0
         return RunSummary(run_dir=self.run_dir, steps=sim.step_count, rejected=sim.rejected,
@@ -627,7 +642,7 @@ def _collapse_message(sim, floor: float, end: float) -> str:
 
 
 def _write_failed(path: Path, sim) -> None:
-    with atomic_path(path) as tmp, h5py.File(tmp, "w") as f:
+    with hdf5.write_file(path) as f:
         for k, v in sim.state.to_numpy().items():
             f.create_dataset(k, data=v)
         f.attrs["time"] = sim.t

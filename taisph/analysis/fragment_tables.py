@@ -26,6 +26,7 @@ import numpy as np
 
 from taisph.analysis.groups import AggregateCatalogue, FragmentCatalogue, GroupTable
 from taisph.errors import RunDirError
+from taisph.io import hdf5
 from taisph.io.atomic import atomic_path
 
 
@@ -52,7 +53,7 @@ def write_tables(result_dir: Path | str, tag: str, fragments: FragmentCatalogue,
     out.mkdir(parents=True, exist_ok=True)
     files = {"h5": out / f"fragments_{tag}.h5", "fragments_csv": out / f"fragments_{tag}.csv",
              "aggregates_csv": out / f"aggregates_{tag}.csv", "summary": out / f"summary_{tag}.json"}
-    with atomic_path(files["h5"]) as tmp, h5py.File(tmp, "w") as f:
+    with hdf5.write_file(files["h5"]) as f:
         str_t = h5py.string_dtype(encoding="utf-8")
         f.attrs["material_names"] = np.array(fragments.material_names, dtype=str_t)
         f.attrs["material_is_water"] = fragments.material_is_water

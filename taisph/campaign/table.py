@@ -21,7 +21,8 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from taisph.io.atomic import atomic_path, atomic_write_text
+from taisph.io import hdf5
+from taisph.io.atomic import atomic_write_text
 
 TEXT_COLUMNS = {"point", "status", "error", "state"}
 
@@ -51,7 +52,7 @@ def write_table(out: str | Path, rows: list[dict], varied: list[str], outcome_co
                     for c in cols])
     csv_path, h5_path = out / f"{stem}.csv", out / f"{stem}.h5"
     atomic_write_text(csv_path, buf.getvalue())
-    with atomic_path(h5_path) as tmp, h5py.File(tmp, "w") as f:
+    with hdf5.write_file(h5_path) as f:
         f.attrs["varied"] = np.array(list(varied), dtype=h5py.string_dtype())
         f.attrs["columns"] = np.array(cols, dtype=h5py.string_dtype())
         for c in cols:

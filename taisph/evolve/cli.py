@@ -206,14 +206,19 @@ def cmd_evolve(args) -> int:
                       refresh_per_second=2) as live:
                 drive(runs, engine, sph_task, Path(meta["collisions_dir"]),
                       progress=lambda rs: live.update(_progress_table(rs, meta["years"], dashboard, t0)))
+        hz = tuple(es.system.hz)
+        report = ensemble_report(runs, hz, {k: meta[k] for k in ("system", "outcome", "models", "realisations",
+                                                                "years")} | {"wall_s": time.perf_counter() - t0})
+        write_report(out, report)
+        files = plot_all(runs, report, out)
+    except OSError as exc:   # a full disk or a quota: each snapshot, ledger and report is written whole or not
+        again = f"continue with 'taisph evolve --resume {out}'" if (out / "evolve.json").is_file() else \
+            "run the same command again"
+        raise RunDirError(f"cannot write {exc.filename or out}: {exc.strerror or exc}; every file written before "
+                          f"is whole: free space, then {again}") from exc
     finally:
         if engine is not None:
             engine.close()
-    hz = tuple(es.system.hz)
-    report = ensemble_report(runs, hz, {k: meta[k] for k in ("system", "outcome", "models", "realisations",
-                                                            "years")} | {"wall_s": time.perf_counter() - t0})
-    write_report(out, report)
-    files = plot_all(runs, report, out)
     _print_notes(console, runs, printed)
     print(open(out / "report.txt").read())
     print(f"run directory: {out}")

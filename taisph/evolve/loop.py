@@ -80,6 +80,15 @@ class _Unusable(RunDirError):
         self.ledger = ledger
 
 
+def binary_image(sim: rebound.Simulation) -> bytes:
+    """The bytes of a one-snapshot Simulationarchive of ``sim``: REBOUND's binary stream (its pickling
+    path, ``reb_binarydata_simulation_to_stream``), which equals what ``sim.save_to_file`` writes into a
+    new file (tests/test_io_disk_full.py checks it).  Written by taisph with Python's file I/O, so that a
+    full disk raises ``OSError``: ``save_to_file`` ignores failed writes and leaves a truncated file
+    (measured on a 4 kB tmpfs with REBOUND 5.2.5), which the seal would then vouch for."""
+    return sim.__reduce__()[1][0]
+
+
 def _empty_budget() -> dict:
     sink = {"mass": 0.0, "water": 0.0, "core": 0.0}
     return {"debris": dict(sink), "star": dict(sink), "ejected": dict(sink),
@@ -140,9 +149,10 @@ class SystemRun:
         snaps = self.directory / "snapshots"
         snaps.mkdir(parents=True, exist_ok=True)
         binary = snaps / f"{k:05d}.bin"
+        image = binary_image(self.sim)
         with atomic_path(binary) as tmp:
-            self.sim.save_to_file(str(tmp))
-            bin_sha256 = file_sha256(tmp)
+            tmp.write_bytes(image)
+        bin_sha256 = hashlib.sha256(image).hexdigest()
         names = [self.sim.particles[i].name for i in range(self.sim.N)]
         if self._ledger_digest[0] != len(self.ledger):   # the ledger only grows: hashed once per collision
             self._ledger_digest = (len(self.ledger), json_digest(self.ledger))

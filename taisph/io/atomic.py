@@ -68,7 +68,8 @@ def atomic_path(final: Path | str) -> Iterator[Path]:
 
     The caller writes the complete file to the yielded path (and closes it) inside the ``with`` block.
     On an exception inside the block the temporary file is deleted and the exception propagates; an
-    existing file at ``final`` is left as it was. The parent directory is created if needed.
+    existing file at ``final`` is left as it was. An ``OSError`` of the temporary file (a full disk) is
+    raised again naming ``final``. The parent directory is created if needed.
     """
     final = Path(final)
     final.parent.mkdir(parents=True, exist_ok=True)
@@ -79,6 +80,11 @@ def atomic_path(final: Path | str) -> Iterator[Path]:
             raise FileNotFoundError(f"atomic write of {final}: the writer did not create {tmp}")
         _fsync_file(tmp)
         os.replace(tmp, final)
+    except OSError as exc:
+        tmp.unlink(missing_ok=True)
+        if exc.filename in (None, str(tmp), tmp) and exc.errno is not None:   # name the file, not its temporary
+            raise OSError(exc.errno, exc.strerror, str(final)) from exc
+        raise
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise

@@ -128,7 +128,8 @@ import h5py
 import numpy as np
 
 from taisph.errors import ConfigError, TaisphError
-from taisph.io.atomic import atomic_path, atomic_write_text
+from taisph.io import hdf5
+from taisph.io.atomic import atomic_write_text
 
 
 class SwiftFormatError(TaisphError):
@@ -388,7 +389,7 @@ def write_swift_ics(
         if arr.shape[0] != n or not np.all(np.isfinite(arr)):
             raise ValueError(f"SWIFT IC dataset {name}: needs {n} finite rows")
     types = lambda k: np.array([k] + [0] * 5)  # noqa: E731  (gas is particle type 0)
-    with atomic_path(path) as tmp, h5py.File(tmp, "w") as f:
+    with hdf5.write_file(path) as f:
         hdr = f.create_group("Header")
         hdr.attrs["BoxSize"] = np.full(3, box_file)
         hdr.attrs["NumPart_ThisFile"] = types(n).astype(np.int64)

@@ -15,9 +15,10 @@ from pathlib import Path
 import numpy as np
 
 from taisph import runtime
+from taisph.io import hdf5
 from taisph.materials.library import Material, build_param_table
 from taisph.sph.eos import eos_derivatives_kernel, eos_kernel
-from taisph.sph.eos_table import write_table
+from taisph.sph.eos_table import fill_table
 from taisph.sph.porosity import crush_curve_kernel, porous_eos_kernel
 
 
@@ -96,10 +97,12 @@ def evaluate_porous_eos(rho, u, alpha, material: Material) -> tuple[np.ndarray, 
 def tabulate_material(material: Material, rho: np.ndarray, u: np.ndarray, path: str | Path,
                       with_cs: bool = True) -> Path:
     """Tabulate the analytic EOS of ``material`` on the grid ρ × u and write it to ``path``
-    (:func:`taisph.sph.eos_table.write_table`): p uncut (the material's p_min still applies when the
+    (the format of :mod:`taisph.sph.eos_table`, atomically): p uncut (the material's p_min still applies when the
     table is used), cs with the floor of the material."""
     rr, uu = np.meshgrid(np.asarray(rho, float), np.asarray(u, float), indexing="ij")
     p, _, _ = evaluate_eos_derivatives(rr, uu, material)
     cs = evaluate_eos(rr, uu, material)[1] if with_cs else None
-    return write_table(path, rho, u, p, cs, source=f"taisph.materials.evaluate.tabulate_material({material.name!r})",
-                       eos=str(material.eos))
+    with hdf5.write_file(path) as f:
+        fill_table(f, rho, u, p, cs, source=f"taisph.materials.evaluate.tabulate_material({material.name!r})",
+                   eos=str(material.eos))
+    return Path(path)

@@ -94,9 +94,10 @@ import h5py
 import numpy as np
 
 from taisph.errors import ConfigError, ExtraMissingError
+from taisph.io import hdf5
 from taisph.io.atomic import atomic_write_text
 from taisph.io.digest import file_sha256
-from taisph.sph.eos_table import increasing_nodes, read_table, resample_rho_T, write_table
+from taisph.sph.eos_table import fill_table, increasing_nodes, read_table, resample_rho_T
 
 CONVERTER_VERSION = "1"
 WOMA_PREFIX = "woma:"
@@ -231,13 +232,16 @@ def _build(source: Path, out: Path, material: str, citation: str) -> None:
     conv = convert(src)
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_name(f".{out.name}.{os.getpid()}.tmp")
-    write_table(tmp, conv.rho, conv.u, conv.p, conv.cs, source=source.name, source_path=str(source),
-                source_sha256=src.sha256, converter_version=CONVERTER_VERSION, material=material,
-                citation=citation, dropped_nodes=conv.dropped_nodes)
-    with h5py.File(tmp, "a") as f:
-        f["T"] = conv.T
-    atomic_write_text(_digest_path(out), file_sha256(tmp) + "\n")   # a stale digest fails: rebuilt again
-    os.replace(tmp, out)
+    try:
+        with hdf5.write_file(tmp) as f:
+            fill_table(f, conv.rho, conv.u, conv.p, conv.cs, source=source.name, source_path=str(source),
+                       source_sha256=src.sha256, converter_version=CONVERTER_VERSION, material=material,
+                       citation=citation, dropped_nodes=conv.dropped_nodes)
+            f["T"] = conv.T
+        atomic_write_text(_digest_path(out), file_sha256(tmp) + "\n")   # a stale digest fails: rebuilt again
+        os.replace(tmp, out)
+    finally:
+        tmp.unlink(missing_ok=True)   # a write that failed (a full disk) leaves nothing behind
 
 
 def _digest_path(table: Path) -> Path:

@@ -33,6 +33,7 @@ particle).
 from __future__ import annotations
 
 import csv
+import errno
 import json
 import math
 import time
@@ -204,6 +205,20 @@ def load_archive(archive: Path | str, snapshot: int = -1) -> rebound.Simulation:
     return sim
 
 
+def _check_archive(archive: Path, n: int) -> None:
+    """OSError unless the archive just written reads back whole with its ``n`` snapshots.
+
+    ``save_to_file`` ignores failed writes: on a full disk it leaves a truncated archive without a word,
+    which REBOUND reads back later as fewer snapshots with a warning that it is corrupted (measured with
+    REBOUND 5.2.5 on a 12 kB tmpfs)."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        n_read = len(rebound.Simulationarchive(str(archive)))
+    if n_read != n or any("corrupt" in str(w.message) for w in caught):
+        raise OSError(errno.EIO, f"the REBOUND Simulationarchive reads back {n_read} of its {n} snapshots "
+                      "(a full disk or a failing device)", str(archive))
+
+
 def _totals(sim: rebound.Simulation) -> dict:
     ps = sim.particles
     return {"mass": sum(ps[k].m for k in range(sim.N)),
@@ -288,6 +303,7 @@ def integrate(
         rec.samples.append(_sample(sim, book))
         save()
     if archive is not None:
+        _check_archive(archive, len(names_log))
         with atomic_path(_names_path(archive)) as tmp, open(tmp, "w") as f:
             json.dump(names_log, f)
     rec.wall_s = time.perf_counter() - t0

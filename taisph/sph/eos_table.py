@@ -177,20 +177,29 @@ def _read_cached(path: str, stamp: tuple[int, int] | None, key: str, source: str
 
 def write_table(path: str | Path, rho: np.ndarray, u: np.ndarray, p: np.ndarray,
                 cs: np.ndarray | None = None, **attrs: str | float) -> Path:
-    """Write a table file (the format of the module docstring); ``attrs`` become HDF5 attributes."""
+    """Write a table file (the format of the module docstring); ``attrs`` become HDF5 attributes.
+
+    Written in place by HDF5; taisph's own tables go through :func:`taisph.io.hdf5.write_file` and
+    :func:`fill_table` (atomic, and a full disk is one ``OSError``)."""
     import h5py
 
     path = Path(path)
     with h5py.File(path, "w") as f:
-        f["rho"] = np.asarray(rho, dtype=np.float64)
-        f["u"] = np.asarray(u, dtype=np.float64)
-        f["p"] = np.asarray(p, dtype=np.float64)
-        if cs is not None:
-            f["cs"] = np.asarray(cs, dtype=np.float64)
-        for k, v in attrs.items():
-            f.attrs[k] = v
+        fill_table(f, rho, u, p, cs, **attrs)
     _read_cached.cache_clear()
     return path
+
+
+def fill_table(f, rho: np.ndarray, u: np.ndarray, p: np.ndarray, cs: np.ndarray | None = None,
+               **attrs: str | float) -> None:
+    """Fill the open, empty HDF5 file ``f`` with a table (the format of the module docstring)."""
+    f["rho"] = np.asarray(rho, dtype=np.float64)
+    f["u"] = np.asarray(u, dtype=np.float64)
+    f["p"] = np.asarray(p, dtype=np.float64)
+    if cs is not None:
+        f["cs"] = np.asarray(cs, dtype=np.float64)
+    for k, v in attrs.items():
+        f.attrs[k] = v
 
 
 def resample_rho_T(rho: np.ndarray, T: np.ndarray, p: np.ndarray, u: np.ndarray, u_axis: np.ndarray,
