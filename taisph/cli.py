@@ -33,7 +33,7 @@ import argparse
 import sys
 
 from taisph.campaign import cli as campaign_cli
-from taisph.errors import TaisphError
+from taisph.errors import TaisphError, WriteError
 from taisph.evolve import cli as evolve_cli
 from taisph.interrupts import startup as _startup
 
@@ -380,6 +380,9 @@ def cmd_pipeline(args) -> int:
     except PipelineStopped as exc:   # one line: the stage that stopped and what a rerun does there
         log(str(exc))
         return 130
+    except OSError as exc:   # a full disk after the sph stage: each stage's outputs are committed whole or not
+        raise WriteError(f"cannot write {exc.filename or args.out or 'the run directory'}: {exc.strerror or exc}; "
+                          "the stages finished before are kept: free space, then run the same command again") from exc
     except KeyboardInterrupt:
         log("stopped before the first stage: run the same command again")
         return 130

@@ -35,5 +35,10 @@ class RunDirError(TaisphError):
     """A run directory is missing, incomplete or holds no snapshots."""
 
 
+class WriteError(RunDirError):
+    """A file could not be written (a full disk, a quota, a failing device): the message names the file and
+    how to go on; every file written before it is whole (atomic writes, :mod:`taisph.io.atomic`)."""
+
+
 class ExtraMissingError(TaisphError):
     """An optional extra (e.g. WoMa for real EOS tables and planet bodies) is needed but not installed."""

@@ -362,6 +362,7 @@ def _stage_sph(scenario_path: Path, scenario: Scenario, overrides: list[str], ru
         log(f"sph: {runner.sim.n:,} particles, dim {runner.sim.dim}, to t = {end:g} s -> {run_dir}")
         state = "ran"
     (run_dir / REPORT).unlink(missing_ok=True)   # a report on disk always describes the stages on disk
+    runner.continue_hint = "run the same command again to resume the SPH run from it"
     try:
         summary = runner.run(progress=progress)
     except KeyboardInterrupt:   # Runner.run wrote the checkpoint of the last complete step

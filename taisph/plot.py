@@ -31,18 +31,13 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
 from taisph.errors import RunDirError
+from taisph.io.figure import save_figure
 from taisph.io.snapshots import list_snapshots, read_snapshot, snapshot_index
 
 EARTH_OCEAN = 1.4e21  # kg, as in taisph.nbody.report
 WATER_COLOURS = ["#1f77b4", "#17becf", "#aec7e8"]
 ROCK_COLOURS = ["#8c564b", "#bcbd22", "#7f7f7f", "#d62728", "#9467bd", "#e377c2"]
 
-
-def _save(fig: Figure, path: Path) -> Path:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    FigureCanvasAgg(fig)
-    fig.savefig(path, dpi=110)
-    return path
 
 
 def _length_unit(extent: float) -> tuple[float, str]:
@@ -144,7 +139,7 @@ def plot_slices(snapshot: Path | str, out: Path | str) -> Path:
                 ax.set_ylabel(label)
             ax.set_xlabel(f"x [{uname}]")
             ax.set_title(label)
-        return _save(fig, out)
+        return save_figure(fig, out)
 
     xs = x[sel, :2]
     lo, hi = _frame(xs)
@@ -199,7 +194,7 @@ def plot_slices(snapshot: Path | str, out: Path | str) -> Path:
         sc = ax.scatter(px[finite], py[finite], c=qq, s=size[finite], cmap=cmap, norm=norm, linewidths=0,
                         rasterized=True)
         fig.colorbar(sc, ax=ax, shrink=0.9, pad=0.02).set_label(label)
-    return _save(fig, out)
+    return save_figure(fig, out)
 
 
 def plot_fragment_masses(fragments_h5: Path | str, out: Path | str, mass_cut: float | None = None) -> Path:
@@ -232,7 +227,7 @@ def plot_fragment_masses(fragments_h5: Path | str, out: Path | str, mass_cut: fl
                  f"(b = {summary.get('linking_length', 1.0):g} h; largest remnant "
                  f"{100 * summary.get('largest_remnant_mass_fraction', 0.0):.1f} % of M_total)", fontsize=10)
     ax.legend(fontsize=9)
-    return _save(fig, out)
+    return save_figure(fig, out)
 
 
 def _read_history(path: Path) -> dict[float, list[dict]]:
@@ -312,7 +307,7 @@ def plot_orbits(history_csv: Path | str, out: Path | str, hz: tuple[float, float
     if sc is not None:
         fig.colorbar(sc, ax=list(axes), shrink=0.9, pad=0.01).set_label("water mass fraction")
     fig.suptitle(f"orbits, resolved-collision run ({history_csv.name}); marker size grows as m^(1/3); star not shown")
-    return _save(fig, out)
+    return save_figure(fig, out)
 
 
 def _kind_water(history_csv: Path, kinds: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:
@@ -365,7 +360,7 @@ def plot_water_history(report: dict, out: Path | str, nbody_dir: Path | str | No
         ax.legend(fontsize=8)
         ax.ticklabel_format(axis="y", style="sci", scilimits=(-3, 3), useMathText=True)
     fig.suptitle(f"water after the collision ({report.get('integrator', '')}, {report.get('t_end_yr', 0):g} yr)")
-    return _save(fig, out)
+    return save_figure(fig, out)
 
 
 def plot_run(run_dir: Path | str) -> list[Path]:

@@ -41,7 +41,7 @@ from rich.live import Live
 from taisph import interrupts
 from taisph.config import Scenario, load_scenario, scenario_to_toml
 from taisph.config.loader import apply_overrides, parse_value, read_toml, validate_scenario
-from taisph.errors import ConfigError, RunDirError, StateError
+from taisph.errors import ConfigError, RunDirError, StateError, WriteError
 from taisph.io import (
     ConservedLog,
     atomic_write_text,
@@ -94,15 +94,20 @@ class SizeEstimate:
 
 def bytes_per_particle(dim: int, precision: str) -> int:
     """Bytes one particle needs: the state arrays (:mod:`taisph.state`: primary, derived, the integrator's
-    copies of the evolved ones), the neighbour list and grid, and the set-up's numpy arrays (about the
-    primary arrays again, in float64).  A lower bound: flaws and gravity trees come on top."""
+    copies of the evolved ones), the neighbour list and grid, the set-up's numpy arrays (about the
+    primary arrays again, in float64), and a checkpoint while it is written (the primary arrays and the
+    rates, twice: built in memory, then its image; :func:`taisph.io.hdf5.write_file`).  A lower bound:
+    flaws and gravity trees come on top."""
     real = 8 if precision == "f64" else 4
     per = {"sca": 1, "vec": dim, "ten": dim * dim}
     state = sum(per[kind] * (real if typ == "f" else 4) for kind, typ in (*PRIMARY.values(), *DERIVED.values()))
     state += sum(2 * per[PRIMARY[name][0]] * real for name, _ in EVOLVED) + 4
     neighbours = 4 * (_NEIGHBOUR_WIDTH[dim] + 5) + 8 * (dim + 1)
     setup = 8 * (2 * dim + 8)
-    return int(state + neighbours + setup)
+    primary = sum(per[kind] * (real if typ == "f" else 4) for kind, typ in PRIMARY.values())
+    kept = sum(per[PRIMARY[name][0]] * real for name, _ in EVOLVED) + (dim + 3) * real   # + max_mu, pot, list
+    checkpoint = 2 * (primary + kept)
+    return int(state + neighbours + setup + checkpoint)
 
 
 def estimate_size(scenario: Scenario, source: str | None = None) -> SizeEstimate:
@@ -336,6 +341,8 @@ class Runner:
         self.scales: dict[str, float] = {}
         self.notes: list[str] = []   # one-line remarks for the user (damaged snapshots moved, resume changes)
         self.checkpointed: tuple[float, int] | None = None   # (t, step) of the checkpoint on disk
+        #: how to go on after a failed write, for the message (the pipeline resumes its own run)
+        self.continue_hint = f"continue with 'taisph run --resume {self.run_dir}'"
 
     def _schedule(self) -> None:
         sim_cfg = self.scenario.simulation
@@ -400,7 +407,7 @@ class Runner:
                 shutil.rmtree(run_dir, ignore_errors=True)
             again = "nothing was kept: run the same command again" if created else \
                 "run it again with --overwrite"
-            raise RunDirError(f"cannot write the run directory {run_dir}: {exc.strerror or exc}"
+            raise WriteError(f"cannot write the run directory {run_dir}: {exc.strerror or exc}"
                               f"{f' ({exc.filename})' if exc.filename else ''}; {again} once the file "
                               "system takes it") from None
         except BaseException:
@@ -481,8 +488,7 @@ class Runner:
         kept = "" if self.checkpointed is None else \
             f" at t = {self.checkpointed[0]:.6g} s (step {self.checkpointed[1]})"
         return (f"{what}: {exc.strerror or exc}; the run directory keeps its last checkpoint{kept} and every "
-                f"file written before, each whole: free space, then continue with "
-                f"'taisph run --resume {self.run_dir}'")
+                f"file written before, each whole: free space, then {self.continue_hint}")
 
     def conservation_errors(self) -> dict[str, float]:
         row = self.sim.conserved()
@@ -541,7 +547,7 @@ class Runner:
             self._checkpoint()
             raise
         except OSError as exc:   # a full disk, a quota, a failing device: every file written so far is whole
-            raise RunDirError(self._write_failed_message(exc)) from exc
+            raise WriteError(self._write_failed_message(exc)) from exc
         wall = time.time() - wall0
         steps = sim.step_count - steps0
         return RunSummary(run_dir=self.run_dir, steps=sim.step_count, rejected=sim.rejected,

@@ -121,6 +121,23 @@ def test_a_write_failing_at_any_byte_keeps_the_old_file_and_names_the_new(tmp_pa
     assert not [p for p in path.parent.iterdir() if is_temp_file(p)]
 
 
+def test_a_figure_is_written_whole_or_not_at_all(tmp_path) -> None:
+    from matplotlib.figure import Figure
+
+    from taisph.io.figure import save_figure
+
+    fig = Figure(figsize=(4, 3))
+    fig.subplots().plot(np.arange(50), _rng.normal(size=50))
+    path = save_figure(fig, tmp_path / "plots" / "a.png")
+    before = path.read_bytes()
+    assert before.startswith(b"\x89PNG")
+    fig.subplots().plot([0, 1], [1, 0])
+    with pytest.raises(OSError) as info, file_size_limit(len(before) // 2):
+        save_figure(fig, path)
+    assert info.value.filename == str(path) and path.read_bytes() == before
+    assert [p.name for p in path.parent.iterdir()] == ["a.png"]
+
+
 def test_the_rebound_image_is_what_save_to_file_writes(tmp_path) -> None:
     """binary_image relies on REBOUND's stream being the one-snapshot archive: checked on a loop system."""
     import rebound

@@ -2,6 +2,7 @@
 -> plots, stage reuse from the files of the stage before, and the CLI's errors."""
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -159,3 +160,41 @@ def test_bad_collision_orbit_fails_before_the_sph_run(tmp_path) -> None:
         run_pipeline(scenario("wet_planetesimals"), "early_disk", out,
                      overrides=TINY + ['pipeline.collision={body = "Vulcan"}'], nbody_years=YEARS, log=None)
     assert not (out / "snapshots").exists()
+
+
+def test_a_full_disk_in_the_plots_stage_keeps_the_stages_before(first_run, tmp_path, monkeypatch, capsys) -> None:
+    """A figure meets a full file system (RLIMIT_FSIZE): one line, the stages before reused by the same command
+    again, and no half-written PNG (matplotlib's own savefig left a truncated one under the final name)."""
+    import shutil
+
+    import taisph.plot as plot_module
+    from taisph.io.atomic import is_temp_file
+
+    from .test_io_disk_full import file_size_limit
+
+    out = tmp_path / "run"
+    shutil.copytree(first_run[0], out)
+    shutil.rmtree(out / "plots")
+    real, calls = plot_module.save_figure, []
+
+    def full(fig, path, *args, **kwargs):
+        calls.append(path)
+        if len(calls) != 2:
+            return real(fig, path, *args, **kwargs)
+        with file_size_limit(2_000):
+            return real(fig, path, *args, **kwargs)
+
+    monkeypatch.setattr(plot_module, "save_figure", full)
+    argv = ["pipeline", str(scenario("wet_planetesimals")), "--out", str(out), "--nbody-years", str(YEARS), "--quiet",
+            *sum((["--set", o] for o in TINY), [])]
+    capsys.readouterr()
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    lines = [ln for ln in err.splitlines() if ln.startswith("taisph: error")]
+    assert len(lines) == 1 and "Traceback" not in err, err
+    assert f"cannot write {calls[1]}: File too large" in lines[0] and "run the same command again" in lines[0]
+    assert not Path(calls[1]).exists() and not [p for p in out.rglob("*") if is_temp_file(p)]
+    monkeypatch.setattr(plot_module, "save_figure", real)
+    assert main(argv) == 0
+    assert "stages: sph reused" in capsys.readouterr().out
+    assert Path(calls[1]).is_file()

@@ -62,3 +62,26 @@ def test_non_finite_state_stops_with_particle_and_snapshot(tmp_path) -> None:
     snaps = list_snapshots(tmp_path)
     data, _ = read_snapshot(snaps[-1])
     assert np.all(np.isfinite(data["e"]))
+
+
+@pytest.mark.parametrize("scheme", ["leapfrog", "rk2_adaptive"])
+def test_resume_of_a_self_gravitating_collision_is_bit_exact(tmp_path, scheme) -> None:
+    """The loop's kind of run (a collision of two self-gravitating bodies, the neighbour list kept with a
+    Verlet skin across steps): a resumed run must sum its pairs in the uninterrupted run's order.  Before
+    the checkpoint held the list's build positions, the restored run built the list afresh and its
+    snapshots differed from the first output after the resume on (here 6e-16 and 9e-16 m in x, leapfrog and
+    rk2_adaptive; 9e-10 m on a 1000-particle loop collision, whose system then went elsewhere)."""
+    from tests.test_parallel import TINY
+
+    path = tmp_path / "tiny.toml"
+    path.write_text(TINY.replace("ANGLE", "30.0"))
+    over = [f'integrator.scheme="{scheme}"']
+    Runner.fresh(path, tmp_path / "a", over).run(progress=False)
+    Runner.fresh(path, tmp_path / "b", over + ["simulation.end_time=2.0"]).run(progress=False)
+    Runner.resume(tmp_path / "b", ["simulation.end_time=6.0"]).run(progress=False)
+    sa, sb = list_snapshots(tmp_path / "a"), list_snapshots(tmp_path / "b")
+    assert [p.name for p in sa] == [p.name for p in sb] and len(sa) == 13
+    for pa, pb in zip(sa, sb, strict=True):
+        da, db = read_snapshot(pa)[0], read_snapshot(pb)[0]
+        for k in ("x", "v", "rho"):
+            assert np.array_equal(da[k], db[k]), (pa.name, k, float(np.max(np.abs(da[k] - db[k]))))

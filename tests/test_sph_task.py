@@ -11,7 +11,7 @@ import pytest
 
 import taisph.evolve.sph_task as sph_task
 from taisph import runtime
-from taisph.errors import ConfigError
+from taisph.errors import ConfigError, TaisphError
 
 from .test_sph_collision import _collision
 
@@ -48,3 +48,32 @@ def test_config_errors_are_not_retried_in_a_child(tmp_path, monkeypatch):
     with pytest.raises(ConfigError, match="settings.bogus"):
         sph_task.resolve_sph_in_worker(_collision(0.0), str(tmp_path), {"bogus": 1}, "cpu",
                                        runtime.current().threads)
+
+
+def test_a_full_disk_is_not_retried_and_fails_the_task_in_one_line(tmp_path, monkeypatch):
+    """A write error (a full disk) is the file system's, not the runtime's: no child process; the Dask task
+    (collision_task) returns it as the collision's one-line failure instead of raising it, so that neither
+    the engine's retries nor Dask's page of traceback follow (found on a 2 MB tmpfs: the loop's failure was
+    'RuntimeError: SPH collision r0-c0 failed (exit 1)' with a child's traceback, and 25 lines on stderr)."""
+    from taisph.errors import WriteError
+
+    def full(*args, **kwargs):
+        raise WriteError("cannot write /x/checkpoint.h5: No space left on device; free space, then go on")
+
+    def no_child(*args, **kwargs):
+        raise AssertionError("a write error must not start a child process")
+
+    monkeypatch.setattr(sph_task, "resolve_sph", full)
+    monkeypatch.setattr(sph_task, "resolve_sph_in_process", no_child)
+    out = sph_task.collision_task(sph_task.resolve_sph_in_worker, _collision(0.0), str(tmp_path), SETTINGS_A,
+                                  "cpu", runtime.current().threads)
+    assert out == {sph_task.FAILED: "cannot write /x/checkpoint.h5: No space left on device; free space, then go on"}
+
+
+def test_a_named_error_in_the_child_process_comes_back_as_its_one_line(tmp_path):
+    with pytest.raises(TaisphError) as info:
+        sph_task.resolve_sph_in_process(_collision(0.0), str(tmp_path), {"bogus": 1}, "cpu", 1)
+    text = str(info.value)
+    assert "settings.bogus" in text and "Traceback" not in text and "\n" not in text
+    out = sph_task.collision_task(sph_task.resolve_sph_in_process, _collision(0.0), str(tmp_path), {"bogus": 1})
+    assert list(out) == [sph_task.FAILED] and "settings.bogus" in out[sph_task.FAILED]

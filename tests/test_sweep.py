@@ -279,3 +279,32 @@ def test_a_damaged_sweep_json_is_refused_in_one_line(finished_sweep, engine, cap
 def test_damaged_sweep_files_bigger_run(finished_sweep, engine, capsys, which, mode, pos, mask):
     with tempfile.TemporaryDirectory() as tmp:
         _resume_damaged(finished_sweep, engine, capsys, Path(tmp), which, mode, pos, mask)
+
+
+def test_a_full_disk_at_the_table_keeps_the_points_and_resumes(finished_sweep, engine, capsys, tmp_path,
+                                                               monkeypatch):
+    """The outcome table meets a full file system (RLIMIT_FSIZE): one line saying that the points are kept
+    and how to continue, and --resume writes the same table from them."""
+    import taisph.campaign.table as table_module
+    from tests.test_io_disk_full import file_size_limit
+
+    out = tmp_path / "sweep"
+    shutil.copytree(finished_sweep, out)
+    for name in ("outcomes.csv", "outcomes.h5"):
+        (out / name).unlink()
+    real = table_module.write_table
+
+    def full(*args, **kwargs):
+        with file_size_limit(300):
+            return real(*args, **kwargs)
+
+    monkeypatch.setattr(table_module, "write_table", full)
+    capsys.readouterr()
+    rc = main(["sweep", "--resume", str(out), "--scheduler", engine.cluster.scheduler_address, "--quiet"])
+    err = capsys.readouterr().err
+    lines = [ln for ln in err.splitlines() if ln.startswith("taisph: error")]
+    assert rc == 2 and len(lines) == 1 and "Traceback" not in err, err
+    assert "outcomes.csv: File too large" in lines[0] and f"taisph sweep --resume {out}" in lines[0], lines
+    monkeypatch.setattr(table_module, "write_table", real)
+    assert main(["sweep", "--resume", str(out), "--scheduler", engine.cluster.scheduler_address, "--quiet"]) == 0
+    assert _table(out) == _table(finished_sweep)

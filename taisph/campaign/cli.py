@@ -20,7 +20,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from taisph.errors import ConfigError, RunDirError
+from taisph.errors import ConfigError, RunDirError, WriteError
 
 # numpy, h5py, pydantic, dask and taichi come in with taisph.campaign.sweep: imported inside the commands,
 # as taisph/cli.py does, so that ``taisph --help`` and the other commands do not pay for them.
@@ -172,7 +172,11 @@ def cmd_sweep(args) -> int:
                           progress=_progress(args.quiet))
     finally:
         engine.close()
-    csv_path, h5_path = write_table(out, rows, meta["varied"], OUTCOME_COLUMNS)
+    try:
+        csv_path, h5_path = write_table(out, rows, meta["varied"], OUTCOME_COLUMNS)
+    except OSError as exc:   # a full disk: the points' run directories and outcomes are kept, each whole
+        raise WriteError(f"cannot write {exc.filename or out}: {exc.strerror or exc}; every finished point is "
+                          f"kept: free space, then continue with 'taisph sweep --resume {out}'") from exc
     keys = meta["varied"]
     print("  ".join(keys + ["Q [J/kg]", "M_lr/M_t", "M_2/M_t", "D=1", "frags", "dE/E", "wall [s]", "N", "state"]))
     for r in rows:
@@ -186,6 +190,8 @@ def cmd_sweep(args) -> int:
     failed = [r for r in rows if r["status"] != "done"]
     for r in failed:
         print(f"taisph: point {r['point']} failed: {r['error']}")
+    if failed:
+        print(f"taisph: 'taisph sweep --resume {out}' runs the failed points again and keeps the others")
     print(f"table: {csv_path} {h5_path}")
     return 1 if failed else 0
 

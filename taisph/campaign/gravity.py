@@ -47,6 +47,7 @@ import numpy as np
 from taisph.analysis.bound import largest_bound
 from taisph.analysis.fragments import select_snapshot
 from taisph.errors import RunDirError, TaisphError
+from taisph.io.figure import save_figure
 from taisph.io.snapshots import list_snapshots, read_snapshot, snapshot_index
 
 RHO1 = 1000.0                      # kg/m^3, LS12's reference density
@@ -277,7 +278,7 @@ def plot_universal(out: dict, path: str | Path, key: str = "hydrodynamic") -> No
         a.set_ylim(0, 1)
         a.grid(alpha=0.3)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -13,23 +13,17 @@ import math
 import re
 from pathlib import Path
 
-from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from taisph.campaign.sweep import read_sweep_file
 from taisph.campaign.table import read_table
 from taisph.errors import RunDirError
+from taisph.io.figure import save_figure
 
 QUANTITIES = (("largest_mass_fraction", "largest remnant M_lr/M_t", "-o"),
               ("second_mass_fraction", "second remnant M_2/M_t", "--s"),
               ("damaged_mass_fraction", "fully damaged (D = 1)", ":^"))
 
-
-def _save(fig: Figure, path: Path) -> Path:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    FigureCanvasAgg(fig)
-    fig.savefig(path, dpi=110)
-    return path
 
 
 def _number(v) -> float | None:
@@ -75,7 +69,7 @@ def plot_sweep(sweep_dir: str | Path) -> list[Path]:
         ax.legend(fontsize=7, loc="best")
         ax.set_title(f"sweep {sweep_dir.name}: outcome vs {key}")
         fig.tight_layout()
-        files.append(_save(fig, sweep_dir / "plots" / f"outcome_vs_{re.sub(r'[^A-Za-z0-9._-]', '_', key)}.png"))
+        files.append(save_figure(fig, sweep_dir / "plots" / f"outcome_vs_{re.sub(r'[^A-Za-z0-9._-]', '_', key)}.png"))
     qs = [(r["Q"], r["largest_mass_fraction"]) for r in rows
           if _number(r.get("Q")) is not None and math.isfinite(r["Q"]) and r["Q"] > 0]
     if len(qs) >= 2:
@@ -89,7 +83,7 @@ def plot_sweep(sweep_dir: str | Path) -> list[Path]:
         ax.set_ylim(-0.02, 1.02)
         ax.legend(fontsize=8)
         fig.tight_layout()
-        files.append(_save(fig, sweep_dir / "plots" / "largest_vs_Q.png"))
+        files.append(save_figure(fig, sweep_dir / "plots" / "largest_vs_Q.png"))
     return files
 
 

@@ -22,7 +22,7 @@ from pathlib import Path
 
 from rich.table import Table
 
-from taisph.errors import ConfigError, RunDirError
+from taisph.errors import ConfigError, RunDirError, WriteError
 from taisph.evolve.system import OUTCOME_MODELS, SPH_ISOLATIONS, load_evolve_system
 from taisph.io.atomic import atomic_write_text
 from taisph.io.digest import file_sha256
@@ -173,12 +173,12 @@ def cmd_evolve(args) -> int:
     engine, sph_task = None, None
     if "sph" in meta["models"] or args.scheduler:  # started first: a bad scheduler leaves no run directory
         import taisph.parallel as parallel
-        from taisph.evolve.sph_task import resolve_sph_in_process, resolve_sph_in_worker
+        from taisph.evolve.sph_task import collision_task, resolve_sph_in_process, resolve_sph_in_worker
 
         # --resume takes the engine options of this command line where given, else the run's
         isolation = args.sph_isolation or meta.get("sph_isolation", "worker")
         task = resolve_sph_in_worker if isolation == "worker" else resolve_sph_in_process
-        sph_task = functools.partial(task, arch=args.arch or meta["arch"],
+        sph_task = functools.partial(collision_task, task, arch=args.arch or meta["arch"],
                                      threads=args.threads_per_worker or meta["threads_per_worker"])
         engine = parallel.Engine(workers=args.workers or meta["workers"],
                                  threads_per_worker=args.threads_per_worker or meta["threads_per_worker"],
@@ -214,7 +214,7 @@ def cmd_evolve(args) -> int:
     except OSError as exc:   # a full disk or a quota: each snapshot, ledger and report is written whole or not
         again = f"continue with 'taisph evolve --resume {out}'" if (out / "evolve.json").is_file() else \
             "run the same command again"
-        raise RunDirError(f"cannot write {exc.filename or out}: {exc.strerror or exc}; every file written before "
+        raise WriteError(f"cannot write {exc.filename or out}: {exc.strerror or exc}; every file written before "
                           f"is whole: free space, then {again}") from exc
     finally:
         if engine is not None:

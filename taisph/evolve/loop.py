@@ -80,6 +80,10 @@ class _Unusable(RunDirError):
         self.ledger = ledger
 
 
+#: the key of an SPH task's result that failed with an error taisph names (taisph.evolve.sph_task.FAILED)
+TASK_FAILED = "failed"
+
+
 def binary_image(sim: rebound.Simulation) -> bytes:
     """The bytes of a one-snapshot Simulationarchive of ``sim``: REBOUND's binary stream (its pickling
     path, ``reb_binarydata_simulation_to_stream``), which equals what ``sim.save_to_file`` writes into a
@@ -476,6 +480,9 @@ def drive(runs: list[SystemRun], engine=None, sph_task: Callable | None = None, 
                         outcome = r.future.result()
                     except Exception as exc:  # the task failed after its retries: keep the last snapshot
                         r.state, r.error = "failed", f"{type(exc).__name__}: {exc}"
+                        continue
+                    if TASK_FAILED in outcome:   # an error taisph names (sph_task.collision_task): one line
+                        r.state, r.error = "failed", outcome[TASK_FAILED]
                         continue
                     r.finish(outcome)
         if progress is not None:

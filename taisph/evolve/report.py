@@ -19,7 +19,6 @@ import json
 from pathlib import Path
 
 import numpy as np
-from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.colors import LogNorm, Normalize
 from matplotlib.figure import Figure
 from rich.console import Console
@@ -27,6 +26,7 @@ from rich.table import Table
 
 from taisph.evolve.loop import SystemRun
 from taisph.io.atomic import atomic_write_text
+from taisph.io.figure import save_figure
 from taisph.nbody.report import EARTH_OCEAN
 
 MARKERS = {"sph": "o", "scaling": "s", "merge": "^"}
@@ -150,12 +150,6 @@ def write_report(out: Path, report: dict) -> tuple[Path, Path]:
 # plots
 
 
-def _save(fig: Figure, path: Path) -> Path:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    FigureCanvasAgg(fig)
-    fig.savefig(path, dpi=110)
-    return path
-
 
 def plot_ae(run: SystemRun, hz: tuple[float, float], path: Path) -> Path:
     hist = run.history()
@@ -183,7 +177,7 @@ def plot_ae(run: SystemRun, hz: tuple[float, float], path: Path) -> Path:
     if sc is not None:
         fig.colorbar(sc, ax=list(axes), label="water mass fraction")
     fig.suptitle(f"{run.label}: a–e, colour = water mass fraction, size ~ m^(1/3)")
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_water_hz(report: dict, path: Path) -> Path:
@@ -204,7 +198,7 @@ def plot_water_hz(report: dict, path: Path) -> Path:
     if ax.get_legend_handles_labels()[1]:
         ax.legend()
     ax.set_title("water in the habitable zone")
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_retention(report: dict, path: Path) -> Path:
@@ -226,7 +220,7 @@ def plot_retention(report: dict, path: Path) -> Path:
     ax.set_ylabel("water retained by the remnants")
     ax.set_ylim(-0.02, 1.05)
     ax.set_title("water retention per collision")
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_all(runs: list[SystemRun], report: dict, out: Path) -> list[Path]:

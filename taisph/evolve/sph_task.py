@@ -30,14 +30,19 @@ import logging
 import subprocess
 import sys
 import tempfile
+from collections.abc import Callable
 from pathlib import Path
 
 import taisph.runtime as runtime
-from taisph.errors import ConfigError, TaisphError
+from taisph.errors import ConfigError, TaisphError, WriteError
+from taisph.evolve.loop import TASK_FAILED
 from taisph.io.atomic import atomic_write_text
 from taisph.parallel import resolve_sph
 
 log = logging.getLogger(__name__)
+ERROR_PREFIX = "taisph: error: "
+#: the key of the result of :func:`collision_task` for a collision that failed with a named error
+FAILED = TASK_FAILED
 
 
 def resolve_sph_in_process(collision: dict, collisions_dir: str, settings: dict, arch: str = "cpu",
@@ -51,7 +56,10 @@ def resolve_sph_in_process(collision: dict, collisions_dir: str, settings: dict,
         proc = subprocess.run([sys.executable, "-m", "taisph.evolve.sph_task", str(c_path), str(collisions_dir),
                                str(s_path), str(o_path), arch, str(threads)], capture_output=True, text=True)
         if proc.returncode != 0 or not o_path.exists():
-            tail = "\n".join((proc.stderr or proc.stdout).strip().splitlines()[-5:])
+            lines = (proc.stderr or proc.stdout).strip().splitlines()
+            if proc.returncode == 2 and lines and lines[-1].startswith(ERROR_PREFIX):   # main's one line
+                raise TaisphError(lines[-1][len(ERROR_PREFIX):])
+            tail = "\n".join(lines[-5:])
             raise RuntimeError(f"SPH collision {collision.get('id')} failed (exit {proc.returncode}): {tail}")
         return json.loads(o_path.read_text())
 
@@ -71,7 +79,7 @@ def resolve_sph_in_worker(collision: dict, collisions_dir: str, settings: dict, 
         return resolve_sph_in_process(collision, collisions_dir, settings, arch, threads)
     try:
         return resolve_sph(collision, collisions_dir, settings)
-    except ConfigError:
+    except (ConfigError, WriteError):   # the input or the file system: a child process would fail the same way
         raise
     except Exception as exc:  # noqa: BLE001 - any failure in the shared runtime: once more in a fresh process
         log.warning("SPH collision %s failed in the worker (%s: %s); running it in a child process",
@@ -79,10 +87,27 @@ def resolve_sph_in_worker(collision: dict, collisions_dir: str, settings: dict, 
         return resolve_sph_in_process(collision, collisions_dir, settings, arch, threads)
 
 
+def collision_task(task: Callable[..., dict], collision: dict, collisions_dir: str, settings: dict,
+                   arch: str = "cpu", threads: int = 1) -> dict:
+    """The Dask task of one SPH collision: ``task``'s outcome, or ``{FAILED: one line}`` for an error taisph
+    names (a :class:`taisph.errors.TaisphError`: the collision's input, a full disk).  Returned, not raised:
+    such a failure is the same on every try, so the engine's retries would only repeat it, and Dask would
+    print a page of traceback beside taisph's one line; anything else is raised, for the retries."""
+    try:
+        return task(collision, collisions_dir, settings, arch, threads)
+    except TaisphError as exc:
+        return {FAILED: " ".join(str(exc).split())}
+
+
 def main(argv: list[str]) -> int:
     c_path, collisions_dir, s_path, o_path, arch, threads = argv
     runtime.init(arch=arch, precision="f64", threads=int(threads))
-    outcome = resolve_sph(json.loads(Path(c_path).read_text()), collisions_dir, json.loads(Path(s_path).read_text()))
+    try:
+        outcome = resolve_sph(json.loads(Path(c_path).read_text()), collisions_dir,
+                              json.loads(Path(s_path).read_text()))
+    except TaisphError as exc:   # one line for the parent (resolve_sph_in_process), as the CLI writes it
+        print(ERROR_PREFIX + " ".join(str(exc).split()), file=sys.stderr)
+        return 2
     atomic_write_text(o_path, json.dumps(outcome))
     return 0
 

@@ -9,6 +9,12 @@ same scenario, bit for bit:
   thresholds ``__flaws``), and the point masses' ``__pm_x``, ``__pm_v``;
 * meta: time, step, the proposed next step, rejected steps, right-hand-side count and the sha256 of every
   tabulated EOS file (a resume with another table is refused);
+* the positions and smoothing lengths at which the neighbour list in use was built (``__nbr_x_ref``,
+  ``__nbr_h_ref``; a list kept with a Verlet skin, ``sph.neighbour_skin``): the restored run builds that
+  list again, so that its pairs are summed in the same order.  A list built afresh at the restored
+  positions holds the same pairs in another order, and the sums differed from the uninterrupted run's in
+  the last bits from the first step on (measured on a loop collision: 9e-10 m after one output, 2e-8 m
+  at the end; the loop's chaotic system then went elsewhere; tests/test_restart.py);
 * for an integrator that keeps the rates of its last right-hand side for the next step
   (:attr:`taisph.integrate.base.Integrator.keeps_rates`, the leapfrog): those rates (:data:`KEPT_RATES`)
   and the point masses' ``__pm_acc``, so the resumed run starts from the same rates, not from rates
@@ -39,6 +45,9 @@ def checkpoint_arrays(sim) -> dict[str, np.ndarray]:
         data.update(sim.state.to_numpy(KEPT_RATES))
         if sim.point_masses is not None:
             data["__pm_acc"] = sim.point_masses.acc.copy()
+    reference = sim.grid.reference(sim.n)
+    if reference is not None:
+        data["__nbr_x_ref"], data["__nbr_h_ref"] = reference
     return data
 
 
@@ -80,13 +89,17 @@ def restore(sim, arrays: dict[str, np.ndarray], meta: dict) -> None:
     if not kept:
         for name in KEPT_RATES:
             arrays.pop(name, None)
+    x_ref, h_ref = arrays.pop("__nbr_x_ref", None), arrays.pop("__nbr_h_ref", None)
     sim.state.from_numpy(arrays)   # names it does not hold (e.g. another run's "__flaws") are skipped
     sim.t = float(meta["t"])
     sim.step_count = int(meta["step"])
     sim.dt_next = meta["dt_next"]
     sim.rejected = int(meta.get("rejected", 0))
     sim.rhs_count = int(meta.get("rhs_count", 0))
-    sim.grid.invalidate()
+    if x_ref is not None and h_ref is not None and x_ref.shape == (sim.n, sim.dim):
+        sim.grid.build(x_ref, h_ref, sim.n)   # the list the run was summing over, in its order
+    else:
+        sim.grid.invalidate()
     sim._have_rhs = kept
     if kept:
         sim.refresh_derived()      # p, c, σ of the state, as the step that wrote the checkpoint left them

@@ -111,6 +111,7 @@ def run_scenario(scenario_path: str | Path, run_dir: str | Path, overrides: list
     else:
         runner = Runner.fresh(scenario_path, run_dir, overrides, overwrite=False)
         state = "ran"
+    runner.continue_hint = "continue the sweep or the loop with its --resume, which resumes this run from there"
     result = runner.run(progress=False)
     complete = result.t_end >= end * (1.0 - 1e-9)
     summary = {"run_dir": str(run_dir), "state": state, "t_end": result.t_end, "end_time": end,

@@ -365,6 +365,14 @@ class NeighbourGrid:
     def invalidate(self) -> None:
         self.valid = False
 
+    def reference(self, n: int) -> tuple[np.ndarray, np.ndarray] | None:
+        """The positions and smoothing lengths of the last build of a list kept with a skin (None if the next
+        call builds anyway): :meth:`build` on them gives this list again, in the same order, which a run
+        restored from a checkpoint needs to sum its pairs in the order the uninterrupted run does."""
+        if not self.valid or self.skin <= 0.0:
+            return None
+        return self._x_ref.to_numpy()[:n].copy(), self._h_ref.to_numpy()[:n].copy()
+
     def neighbour_lists(self, n: int) -> list[np.ndarray]:
         """Neighbour lists as numpy arrays (for tests and analysis; not for the hot loop)."""
         nnb = self.nnb.to_numpy()[:n]
