@@ -443,9 +443,17 @@ class Runner:
         if "simulation.output_interval" in changed:   # the new interval counts from now, no index gaps
             runner.output_origin = (runner.next_output - 1, t)
         runner._schedule()
-        for old, new, why in move_damaged_snapshots(run_dir):
-            runner.notes.append(f"snapshot {old} is damaged ({why}): moved to {new}; its output is lost, "
-                                "the run continues from its checkpoint")
+        moved = move_damaged_snapshots(run_dir)
+        k = runner.next_output - 1
+        last = snapshot_path(run_dir, k)
+        rewrite = k >= 0 and meta.get("written_with_output") == k and not last.exists()
+        for old, new, why in moved:
+            lost = "written again from the checkpoint, which holds its state" if rewrite and old == last else \
+                "its output is lost, the run continues from its checkpoint"
+            runner.notes.append(f"snapshot {old} is damaged ({why}): moved to {new}; {lost}")
+        if rewrite:   # the checkpoint was written with this output: the same snapshot, to the last bit
+            write_snapshot(run_dir, k, runner.sim.arrays(), runner.sim.attrs())
+            write_xdmf(run_dir)
         if plan.changes:
             atomic_write_text(scen_file, scenario_to_toml(scenario))
             runner.notes.append("changed on resume: " + ", ".join(f"{k} {a} -> {b}" for k, a, b in plan.changes))
@@ -457,8 +465,11 @@ class Runner:
     # ------------------------------------------------------------------ outputs
     def _output(self) -> None:
         sim = self.sim
-        write_snapshot(self.run_dir, self.next_output, sim.arrays(), sim.attrs())
+        # first: where the integrator keeps no rates, the energy's gravity solve at the output's positions
+        # replaces a_grav of the step's last stage, so that the snapshot shows the a_grav of its own x and the
+        # checkpoint holds it too (a resume can write this snapshot again; restart.SHOWN)
         row = sim.conserved()
+        write_snapshot(self.run_dir, self.next_output, sim.arrays(), sim.attrs())
         if self.initial is None:
             self.initial = {k: float(v) for k, v in row.items()}
             st = sim.state
@@ -473,12 +484,15 @@ class Runner:
             }
         self.log.append(row)
         self.next_output += 1
-        self._checkpoint()
+        self._checkpoint(with_output=True)
         write_xdmf(self.run_dir)
 
-    def _checkpoint(self) -> None:
+    def _checkpoint(self, with_output: bool = False) -> None:
+        """``with_output``: written with the snapshot just written, whose state it holds (a resume that finds
+        that snapshot damaged writes it again)."""
         meta = {"simulation": self.sim.checkpoint_meta(), "next_output": self.next_output,
-                "initial": self.initial, "scales": self.scales, "output_origin": list(self.output_origin)}
+                "initial": self.initial, "scales": self.scales, "output_origin": list(self.output_origin),
+                "written_with_output": self.next_output - 1 if with_output else None}
         write_checkpoint(self.run_dir / "checkpoint.h5", self.sim.checkpoint_arrays(), meta)
         self.checkpointed = (self.sim.t, self.sim.step_count)
         self._last_ckpt_wall = time.time()

@@ -215,36 +215,42 @@ def test_taisph_run_failing_its_first_write_keeps_nothing_and_says_so(tmp_path) 
     assert not out.exists()
 
 
-@pytest.mark.parametrize("writer", ["write_snapshot", "write_checkpoint", "write_xdmf"])
+@pytest.mark.parametrize("writer", ["write_snapshot", "write_checkpoint", "write_xdmf", "ConservedLog.append"])
 @pytest.mark.parametrize("k", [2, 4])
 def test_taisph_run_on_a_full_disk_stops_in_one_line_and_resumes_to_the_same_run(
         tmp_path, straight_run, monkeypatch, capsys, writer, k) -> None:
     """The k-th call of one of the run's writers meets a file system that takes no more bytes (the real
-    writer, under RLIMIT_FSIZE): one line naming the file and the checkpoint kept; --resume then finishes
-    the run to the same snapshots and conservation log, bit for bit."""
+    writer, under RLIMIT_FSIZE; the conservation log's row is cut after 20 bytes, as a full disk cuts an
+    append): one line naming the file and the checkpoint kept; --resume then finishes the run to the same
+    snapshots and conservation log, bit for bit."""
     import taisph.run as run_module
     from taisph import cli
+    from taisph.io.conserved import ConservedLog
     from taisph.run import Runner
 
-    real, calls = getattr(run_module, writer), []
+    owner, name = (ConservedLog, "append") if writer == "ConservedLog.append" else (run_module, writer)
+    real, calls = getattr(owner, name), []
 
     def failing(*args, **kwargs):
         calls.append(1)
         if len(calls) != k:
             return real(*args, **kwargs)
-        with file_size_limit(1_000):
+        limit = args[0].path.stat().st_size + 20 if owner is ConservedLog else 1_000
+        with file_size_limit(limit):
             return real(*args, **kwargs)
 
-    monkeypatch.setattr(run_module, writer, failing)
+    monkeypatch.setattr(owner, name, failing)
     out = tmp_path / "run"
     rc = cli.main(["run", str(RINGS), "--out", str(out), "--quiet", *sum((["--set", o] for o in SMALL), [])])
     err = capsys.readouterr().err
     lines = [ln for ln in err.splitlines() if ln.startswith("taisph:")]   # beside the run's own "N particles"
     assert rc == 2 and len(lines) == 1 and "Traceback" not in err, err
     assert lines[0].startswith("taisph: error: cannot write ") and "File too large" in lines[0], lines
+    assert (".csv" if owner is ConservedLog else {"write_snapshot": "snap_", "write_checkpoint": "checkpoint.h5",
+                                                   "write_xdmf": "run.xdmf"}[writer]) in lines[0], lines
     assert f"taisph run --resume {out}" in lines[0] and "last checkpoint at t = " in lines[0], lines
     assert not [p for p in out.rglob("*") if is_temp_file(p)]
-    monkeypatch.setattr(run_module, writer, real)
+    monkeypatch.setattr(owner, name, real)
     Runner.resume(out).run(progress=False)
     assert _snapshots(out) == _snapshots(straight_run)
     assert (out / "conserved.csv").read_text() == (straight_run / "conserved.csv").read_text()

@@ -85,3 +85,31 @@ def test_resume_of_a_self_gravitating_collision_is_bit_exact(tmp_path, scheme) -
         da, db = read_snapshot(pa)[0], read_snapshot(pb)[0]
         for k in ("x", "v", "rho"):
             assert np.array_equal(da[k], db[k]), (pa.name, k, float(np.max(np.abs(da[k] - db[k]))))
+
+
+@pytest.mark.parametrize("case", ["rings", "collision"])
+def test_a_finished_run_writes_its_damaged_last_snapshot_again(tmp_path, case) -> None:
+    """The last snapshot of a finished run damaged on disk: the resume sets it aside and writes it again from
+    the checkpoint (written with it), the same file to the last byte; a sweep point or loop collision
+    (run_scenario) is then reused instead of failing.  Before, the checkpoint lacked the derived arrays a
+    snapshot shows (a_grav differed by up to 5.2e-3 m/s² on the collision), and the point failed in one line."""
+    from taisph.parallel.tasks import run_scenario
+    from tests.test_parallel import TINY
+
+    if case == "rings":
+        path, over = scenario("rubber_rings"), OVERRIDES + ["simulation.end_time=1.0"]
+    else:
+        path, over = tmp_path / "tiny.toml", ["simulation.end_time=2.0"]
+        path.write_text(TINY.replace("ANGLE", "30.0"))
+    out = tmp_path / "run"
+    run_scenario(path, out, over)
+    last = list_snapshots(out)[-1]
+    good = last.read_bytes()
+    damaged = bytearray(good)
+    damaged[len(good) // 2] ^= 0x10
+    last.write_bytes(bytes(damaged))
+    summary = run_scenario(path, out, over)
+    assert summary["state"] == "resumed" and summary["complete"]
+    assert last.read_bytes() == good
+    assert (out / "snapshots" / "damaged" / last.name).read_bytes() == bytes(damaged)
+    assert run_scenario(path, out, over)["state"] == "reused"

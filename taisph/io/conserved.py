@@ -90,10 +90,15 @@ class ConservedLog:
         if unknown:
             raise ValueError(f"conserved-quantities log {self.path}: unknown columns {sorted(unknown)}")
         line = ",".join(_format(c, row.get(c, 0.0)) for c in self.columns) + "\n"
-        with open(self.path, "a", encoding="utf-8") as fh:
-            fh.write(line)
-            fh.flush()
-            os.fsync(fh.fileno())
+        try:
+            with open(self.path, "a", encoding="utf-8") as fh:
+                fh.write(line)
+                fh.flush()
+                os.fsync(fh.fileno())
+        except OSError as exc:   # a full disk may leave part of the row: a reader skips it (_parse_lines)
+            if exc.filename is None and exc.errno is not None:
+                raise OSError(exc.errno, exc.strerror, str(self.path)) from exc
+            raise
 
     def truncate_after(self, time: float) -> None:
         """Drop every row with ``time`` greater than the given time (rows at exactly that time stay)."""

@@ -15,6 +15,8 @@ same scenario, bit for bit:
   positions holds the same pairs in another order, and the sums differed from the uninterrupted run's in
   the last bits from the first step on (measured on a loop collision: 9e-10 m after one output, 2e-8 m
   at the end; the loop's chaotic system then went elsewhere; tests/test_restart.py);
+* the derived arrays a snapshot shows (:data:`SHOWN`: ``a_grav``, ``local_strain``, ``dalpha_p``), so that a
+  snapshot lost after the checkpoint was written can be written again from it, bit for bit;
 * for an integrator that keeps the rates of its last right-hand side for the next step
   (:attr:`taisph.integrate.base.Integrator.keeps_rates`, the leapfrog): those rates (:data:`KEPT_RATES`)
   and the point masses' ``__pm_acc``, so the resumed run starts from the same rates, not from rates
@@ -31,6 +33,10 @@ from taisph.state import EVOLVED, PRIMARY
 
 #: what a right-hand side leaves that the next step of a rate-keeping integrator reads
 KEPT_RATES = tuple(rate for _, rate in EVOLVED) + ("max_mu", "pot")
+#: what a right-hand side leaves that a snapshot shows (Simulation.arrays), kept so that the snapshot of the
+#: checkpoint's output can be written again, the same to the last bit (Runner.resume); the next right-hand
+#: side overwrites them, so they do not change the run
+SHOWN = ("a_grav", "local_strain", "dalpha_p")
 
 
 def checkpoint_arrays(sim) -> dict[str, np.ndarray]:
@@ -41,6 +47,7 @@ def checkpoint_arrays(sim) -> dict[str, np.ndarray]:
     if sim.point_masses is not None:
         data["__pm_x"] = sim.point_masses.x.copy()
         data["__pm_v"] = sim.point_masses.v.copy()
+    data.update(sim.state.to_numpy(SHOWN))
     if _keeps_rates(sim):
         data.update(sim.state.to_numpy(KEPT_RATES))
         if sim.point_masses is not None:
@@ -87,7 +94,7 @@ def restore(sim, arrays: dict[str, np.ndarray], meta: dict) -> None:
             sim.point_masses.acc = arrays.pop("__pm_acc")
     kept = bool(meta.get("rates_kept", False)) and sim.integrator.keeps_rates
     if not kept:
-        for name in KEPT_RATES:
+        for name in set(KEPT_RATES) - set(SHOWN):
             arrays.pop(name, None)
     x_ref, h_ref = arrays.pop("__nbr_x_ref", None), arrays.pop("__nbr_h_ref", None)
     sim.state.from_numpy(arrays)   # names it does not hold (e.g. another run's "__flaws") are skipped

@@ -173,13 +173,15 @@ def read_snapshot_attrs(path: Path | str) -> dict[str, object]:
 
 
 def last_snapshot_time(run_dir: Path | str) -> float | None:
-    """Time of the last snapshot of ``run_dir``; None if it has none (or no snapshot directory).  A damaged
-    last snapshot is a RunDirError (:func:`read_snapshot_attrs`)."""
+    """Time of the last snapshot of ``run_dir``; None if it has none (or no snapshot directory), or if the
+    last one cannot be read (:func:`read_snapshot_attrs`): the run is then not finished, and its resume
+    sets that snapshot aside and, where the checkpoint holds its state, writes it again
+    (:meth:`taisph.run.Runner.resume`)."""
     try:
         snaps = list_snapshots(run_dir)
+        return float(read_snapshot_attrs(snaps[-1])["time"]) if snaps else None
     except RunDirError:
         return None
-    return float(read_snapshot_attrs(snaps[-1])["time"]) if snaps else None
 
 
 def list_snapshots(run_dir: Path | str) -> list[Path]:

@@ -186,8 +186,14 @@ def write_table(path: str | Path, rho: np.ndarray, u: np.ndarray, p: np.ndarray,
     path = Path(path)
     with h5py.File(path, "w") as f:
         fill_table(f, rho, u, p, cs, **attrs)
-    _read_cached.cache_clear()
+    clear_table_cache()
     return path
+
+
+def clear_table_cache() -> None:
+    """Forget the tables read so far: call after writing a table (a rewrite within the file system's
+    time resolution, at the same size, would not change the modification-time stamp the cache keys on)."""
+    _read_cached.cache_clear()
 
 
 def fill_table(f, rho: np.ndarray, u: np.ndarray, p: np.ndarray, cs: np.ndarray | None = None,
