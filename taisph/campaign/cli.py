@@ -191,7 +191,7 @@ def cmd_sweep(args) -> int:
     for r in failed:
         print(f"taisph: point {r['point']} failed: {r['error']}")
     if failed:
-        print(f"taisph: 'taisph sweep --resume {out}' runs the failed points again and keeps the others")
+        print(f"taisph: 'taisph sweep --resume {out}' runs these points again and keeps the others")
     print(f"table: {csv_path} {h5_path}")
     return 1 if failed else 0
 
