@@ -319,9 +319,9 @@ def test_a_real_full_file_system(tmp_path, straight_run) -> None:
             res = subprocess.run([sys.executable, "-m", "taisph", "run", str(RINGS), "--out", str(out), "--quiet",
                                   "--threads", "1", *sum((["--set", o] for o in SMALL), [])],
                                  capture_output=True, text=True, timeout=600)
-            lines = [ln for ln in res.stderr.splitlines() if ln.strip() and not ln.startswith("[Taichi]")]
-            assert res.returncode == 2 and len(lines) == 1, res.stderr[-3000:]
-            assert "No space left on device" in lines[0], lines
+            lines = [ln for ln in res.stderr.splitlines() if ln.startswith("taisph:")]
+            assert res.returncode == 2 and len(lines) == 1 and "Traceback" not in res.stderr, res.stderr[-3000:]
+            assert "No space left on device" in lines[0] and "cannot write" in lines[0], lines
             subprocess.run(["mount", "-o", "remount,size=8m", str(mnt)], check=True)
             if out.exists():
                 Runner.resume(out).run(progress=False)
