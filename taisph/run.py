@@ -51,6 +51,7 @@ from taisph.io import (
     write_snapshot,
     write_xdmf,
 )
+from taisph.io.atomic import fault_point
 from taisph.io.conserved import DEFAULT_COLUMNS
 from taisph.io.snapshots import move_damaged_snapshots, snapshot_path
 from taisph.setup.lattice import particle_volume
@@ -464,12 +465,19 @@ class Runner:
 
     # ------------------------------------------------------------------ outputs
     def _output(self) -> None:
+        """Output ``next_output``: its row of the conservation log, its snapshot, the checkpoint, the XDMF index,
+        in this order, each a :func:`taisph.io.atomic.fault_point` ``output:<k>:<what>`` after it.
+
+        The row comes before the snapshot: a run whose last snapshot is at the end time counts as finished
+        (a rerun reuses it), so that snapshot must never be on disk without its row (a kill between the
+        two left the log one row short, and a reused run reported another energy error).  A row without
+        its snapshot is dropped by the resume (:meth:`ConservedLog.truncate_after`)."""
         sim = self.sim
+        k = self.next_output
         # first: where the integrator keeps no rates, the energy's gravity solve at the output's positions
         # replaces a_grav of the step's last stage, so that the snapshot shows the a_grav of its own x and the
         # checkpoint holds it too (a resume can write this snapshot again; restart.SHOWN)
         row = sim.conserved()
-        write_snapshot(self.run_dir, self.next_output, sim.arrays(), sim.attrs())
         if self.initial is None:
             self.initial = {k: float(v) for k, v in row.items()}
             st = sim.state
@@ -483,8 +491,12 @@ class Runner:
                 "energy": float(max(abs(row["e_total"]), row["e_kin"] + abs(row["e_int"]))),
             }
         self.log.append(row)
+        fault_point(f"output:{k}:logged")
+        write_snapshot(self.run_dir, k, sim.arrays(), sim.attrs())
+        fault_point(f"output:{k}:snapshot")
         self.next_output += 1
         self._checkpoint(with_output=True)
+        fault_point(f"output:{k}:checkpoint")
         write_xdmf(self.run_dir)
 
     def _checkpoint(self, with_output: bool = False) -> None:

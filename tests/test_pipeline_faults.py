@@ -359,3 +359,19 @@ def test_sigkill_inside_each_commit_step(straight, tmp_path, stage, step) -> Non
     res = _run(out)
     assert res.stages[stage] == ("ran" if step == "renamed" else "reused")
     _assert_same_report(res, out, straight)
+
+
+@pytest.mark.parametrize("point", ["logged", "snapshot", "checkpoint"])
+def test_sigkill_between_the_writes_of_the_last_output(straight, tmp_path, point) -> None:
+    """SIGKILL after each write of the SPH run's last output (its conservation-log row, snapshot, checkpoint;
+    fault points of Runner._output): the rerun ends with the straight run's report.  Found by the slow
+    random-kill test: the snapshot was written before its row, so a kill between the two left a finished-
+    looking run one row short, whose reuse reported another energy error (5.6e-6 against 9.3e-6)."""
+    out = tmp_path / "run"
+    proc, lines = _cli(out, env={atomic.FAULT_ENV: f"output:3:{point}"})
+    _finish(proc, timeout=600)
+    assert proc.returncode == -signal.SIGKILL, lines
+    _assert_consistent(out)
+    res = _run(out)
+    assert res.stages["sph"] == ("reused" if point != "logged" else "resumed")
+    _assert_same_report(res, out, straight)
