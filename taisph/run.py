@@ -466,7 +466,8 @@ class Runner:
     # ------------------------------------------------------------------ outputs
     def _output(self) -> None:
         """Output ``next_output``: its row of the conservation log, its snapshot, the checkpoint, the XDMF index,
-        in this order, each a :func:`taisph.io.atomic.fault_point` ``output:<k>:<what>`` after it.
+        in this order; after each of the first three a :func:`taisph.io.atomic.fault_point`
+        ``output:<k>:logged``, ``…:snapshot``, ``…:checkpoint`` (tests/test_pipeline_faults.py).
 
         The row comes before the snapshot: a run whose last snapshot is at the end time counts as finished
         (a rerun reuses it), so that snapshot must never be on disk without its row (a kill between the
