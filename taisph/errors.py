@@ -40,5 +40,10 @@ class WriteError(RunDirError):
     how to go on; every file written before it is whole (atomic writes, :mod:`taisph.io.atomic`)."""
 
 
+class SchedulerLost(TaisphError):
+    """The Dask scheduler went away while tasks ran (it was stopped, its node died): the tasks still
+    pending are lost, what they wrote to disk is kept (each run resumes from its checkpoint)."""
+
+
 class ExtraMissingError(TaisphError):
     """An optional extra (e.g. WoMa for real EOS tables and planet bodies) is needed but not installed."""

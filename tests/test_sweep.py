@@ -11,6 +11,8 @@ import csv
 import os
 import shutil
 import signal
+import subprocess
+import sys
 import tempfile
 from pathlib import Path
 
@@ -308,3 +310,71 @@ def test_a_full_disk_at_the_table_keeps_the_points_and_resumes(finished_sweep, e
     monkeypatch.setattr(table_module, "write_table", real)
     assert main(["sweep", "--resume", str(out), "--scheduler", engine.cluster.scheduler_address, "--quiet"]) == 0
     assert _table(out) == _table(finished_sweep)
+
+
+def _dask(*args: str) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", "dask", *args], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.mark.slow
+def test_a_lost_scheduler_stops_the_sweep_in_one_line_and_it_resumes(tmp_path, capsys):
+    """The sweep's external Dask scheduler is killed while points run: one line naming the scheduler and how to
+    go on (exit 2) -- before, distributed's FuturesCancelledError traceback and exit 1 -- and --resume on a new
+    scheduler finishes the sweep with the same table as one run straight through."""
+    import threading
+    import time
+
+    path = tmp_path / "tiny.toml"
+    path.write_text(TINY.replace("ANGLE", "0.0"))
+    args = ["--vary", "impact.speed=1500,2000,2500", "--set", "simulation.end_time=3.0", "--quiet"]
+    port = _free_port()
+    address = f"tcp://127.0.0.1:{port}"
+
+    def cluster() -> tuple[subprocess.Popen, subprocess.Popen]:
+        sched = _dask("scheduler", "--port", str(port), "--no-dashboard")
+        time.sleep(3)
+        return sched, _dask("worker", address, "--nthreads", "1", "--nworkers", "1", "--no-dashboard")
+
+    sched, worker = cluster()
+    out = tmp_path / "sweep"
+    try:
+        def kill_when_running() -> None:
+            deadline = time.monotonic() + 300
+            while time.monotonic() < deadline and not list(out.glob("points/*/checkpoint.h5")):
+                time.sleep(0.05)
+            sched.kill()
+
+        killer = threading.Thread(target=kill_when_running, daemon=True)
+        killer.start()
+        rc = main(["sweep", str(path), *args, "--out", str(out), "--scheduler", address])
+        killer.join()
+        err = capsys.readouterr().err
+        lines = [ln for ln in err.splitlines() if ln.startswith("taisph: error")]
+        assert rc == 2 and len(lines) == 1 and "Traceback" not in err, err
+        assert f"lost the connection to the Dask scheduler at {address}" in lines[0]
+        assert f"taisph sweep --resume {out}" in lines[0]
+    finally:
+        for p in (worker, sched):
+            p.kill()
+            p.wait()
+    sched, worker = cluster()
+    try:
+        assert main(["sweep", "--resume", str(out), "--scheduler", address, "--quiet"]) == 0
+    finally:
+        for p in (worker, sched):
+            p.kill()
+            p.wait()
+    straight = tmp_path / "straight"
+    with Engine(workers=1, threads_per_worker=1, dashboard=False) as eng:
+        assert main(["sweep", str(path), *args, "--out", str(straight), "--scheduler",
+                     eng.cluster.scheduler_address]) == 0
+    assert _table(out) == _table(straight)

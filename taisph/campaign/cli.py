@@ -20,7 +20,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from taisph.errors import ConfigError, RunDirError, WriteError
+from taisph.errors import ConfigError, RunDirError, SchedulerLost, WriteError
 
 # numpy, h5py, pydantic, dask and taichi come in with taisph.campaign.sweep: imported inside the commands,
 # as taisph/cli.py does, so that ``taisph --help`` and the other commands do not pay for them.
@@ -170,6 +170,10 @@ def cmd_sweep(args) -> int:
         print(f"taisph sweep: {len(points)} points in {out}/{POINTS_DIR}/", file=sys.stderr, flush=True)
         rows = run_points(engine, meta["scenario"], points, out / POINTS_DIR, meta["overrides"], meta["target"],
                           progress=_progress(args.quiet))
+    except SchedulerLost as exc:
+        raise SchedulerLost(f"{exc}: the points finished so far and the others' checkpoints are kept; with a "
+                            f"scheduler again, continue with 'taisph sweep --resume {out}' (--scheduler "
+                            "ADDRESS for another one)") from None
     finally:
         engine.close()
     try:

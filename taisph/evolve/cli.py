@@ -22,7 +22,7 @@ from pathlib import Path
 
 from rich.table import Table
 
-from taisph.errors import ConfigError, RunDirError, WriteError
+from taisph.errors import ConfigError, RunDirError, SchedulerLost, WriteError
 from taisph.evolve.system import OUTCOME_MODELS, SPH_ISOLATIONS, load_evolve_system
 from taisph.io.atomic import atomic_write_text
 from taisph.io.digest import file_sha256
@@ -211,6 +211,10 @@ def cmd_evolve(args) -> int:
                                                                 "years")} | {"wall_s": time.perf_counter() - t0})
         write_report(out, report)
         files = plot_all(runs, report, out)
+    except SchedulerLost as exc:   # only with an engine (the sph outcome, or --scheduler)
+        raise SchedulerLost(f"{exc}: every system's snapshots and every SPH collision's checkpoint are kept; "
+                            f"with a scheduler again, continue with 'taisph evolve --resume {out}' (--scheduler "
+                            "ADDRESS for another one)") from None
     except OSError as exc:   # a full disk or a quota: each snapshot, ledger and report is written whole or not
         again = f"continue with 'taisph evolve --resume {out}'" if (out / "evolve.json").is_file() else \
             "run the same command again"

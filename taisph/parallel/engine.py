@@ -40,13 +40,14 @@ import importlib.util
 import logging
 import os
 from collections.abc import Callable, Iterable
+from concurrent.futures import CancelledError
 
 import dask
 from distributed import Client, LocalCluster, wait
 from distributed.diagnostics.plugin import WorkerPlugin
 
 from taisph import runtime
-from taisph.errors import ConfigError
+from taisph.errors import ConfigError, SchedulerLost
 
 
 class SchedulerError(ConfigError):
@@ -115,6 +116,7 @@ class Engine:
         self.cluster: LocalCluster | None = None
         self.client: Client | None = None
         self.notes: list[str] = []
+        self.lost = False   # the scheduler went away (SchedulerLost raised)
 
     # ------------------------------------------------------------------ life cycle
     def start(self) -> Engine:
@@ -153,7 +155,16 @@ class Engine:
 
     def close(self) -> None:
         if self.client is not None:
-            self.client.close()
+            # after SchedulerLost the client's reconnection attempt is cancelled by the close, which
+            # distributed logs as a page of traceback beside taisph's one line: not shown then
+            client_log = logging.getLogger("distributed.client")
+            level = client_log.level
+            if self.lost:
+                client_log.setLevel(logging.CRITICAL)
+            try:
+                self.client.close()
+            finally:
+                client_log.setLevel(level)
             self.client = None
         if self.cluster is not None:
             self.cluster.close()
@@ -212,12 +223,26 @@ class Engine:
             return set()
         finished = {f for f in futures if f.done()}
         if finished or timeout == 0:
+            self._check_connected(finished)
             return finished
         try:
             done, _ = wait(futures, timeout=timeout, return_when="FIRST_COMPLETED")
         except TimeoutError:
             return set()
+        except CancelledError:   # distributed's FuturesCancelledError: the scheduler connection is lost
+            raise SchedulerLost(self._lost()) from None
+        self._check_connected(done)
         return set(done)
+
+    def _check_connected(self, finished: set) -> None:
+        """SchedulerLost if futures came back cancelled because the client is no longer connected (a
+        cancelled future would otherwise read as a failed task, and every pending one would follow)."""
+        if any(f.status == "cancelled" for f in finished) and self._require().status != "running":
+            raise SchedulerLost(self._lost())
+
+    def _lost(self) -> str:
+        self.lost = True
+        return f"lost the connection to the Dask scheduler at {self.scheduler or 'the embedded LocalCluster'}"
 
     def running_count(self, futures: Iterable) -> int:
         """How many of ``futures`` the workers are running now: those the scheduler has handed to a worker,
@@ -236,4 +261,4 @@ class Engine:
         return self._require().run(os.getpid)
 
 
-__all__ = ["Engine", "SchedulerError", "TaichiRuntime"]
+__all__ = ["Engine", "SchedulerError", "SchedulerLost", "TaichiRuntime"]
