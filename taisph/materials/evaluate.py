@@ -18,7 +18,7 @@ from taisph import runtime
 from taisph.io import hdf5
 from taisph.materials.library import Material, build_param_table
 from taisph.sph.eos import eos_derivatives_kernel, eos_kernel
-from taisph.sph.eos_table import clear_table_cache, fill_table
+from taisph.sph.eos_table import fill_table
 from taisph.sph.porosity import crush_curve_kernel, porous_eos_kernel
 
 
@@ -105,5 +105,4 @@ def tabulate_material(material: Material, rho: np.ndarray, u: np.ndarray, path: 
     with hdf5.write_file(path) as f:
         fill_table(f, rho, u, p, cs, source=f"taisph.materials.evaluate.tabulate_material({material.name!r})",
                    eos=str(material.eos))
-    clear_table_cache()
     return Path(path)

@@ -97,7 +97,7 @@ from taisph.errors import ConfigError, ExtraMissingError
 from taisph.io import hdf5
 from taisph.io.atomic import atomic_write_text
 from taisph.io.digest import file_sha256
-from taisph.sph.eos_table import clear_table_cache, fill_table, increasing_nodes, read_table, resample_rho_T
+from taisph.sph.eos_table import fill_table, increasing_nodes, read_table, resample_rho_T
 
 CONVERTER_VERSION = "1"
 WOMA_PREFIX = "woma:"
@@ -240,7 +240,6 @@ def _build(source: Path, out: Path, material: str, citation: str) -> None:
             f["T"] = conv.T
         atomic_write_text(_digest_path(out), file_sha256(tmp) + "\n")   # a stale digest fails: rebuilt again
         os.replace(tmp, out)
-        clear_table_cache()
     finally:
         tmp.unlink(missing_ok=True)   # a write that failed (a full disk) leaves nothing behind
 

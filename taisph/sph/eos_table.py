@@ -116,13 +116,16 @@ TABLE_MAGNITUDE = 1e50
 def read_table(path: str | Path, key: str = "eos_table", source: str | None = None) -> EosTable:
     """Read and check an EOS table file; errors name the scenario/material ``source``, ``key`` and path."""
     path = Path(path).expanduser().resolve()
-    stamp = (path.stat().st_mtime_ns, path.stat().st_size) if path.is_file() else None
+    st = path.stat() if path.is_file() else None
+    # the inode too: an atomic rewrite (a new file renamed over the old) within the file system's time
+    # resolution and at the same size would otherwise keep the stamp, and the old table would be read
+    stamp = (st.st_ino, st.st_mtime_ns, st.st_size) if st is not None else None
     return _read_cached(str(path), stamp, key, source)
 
 
 @cache
-def _read_cached(path: str, stamp: tuple[int, int] | None, key: str, source: str | None) -> EosTable:
-    """Read once per file version (``stamp`` = modification time and size)."""
+def _read_cached(path: str, stamp: tuple[int, int, int] | None, key: str, source: str | None) -> EosTable:
+    """Read once per file version (``stamp`` = inode, modification time and size)."""
     import h5py
 
     def err(reason: str) -> ConfigError:
@@ -186,14 +189,8 @@ def write_table(path: str | Path, rho: np.ndarray, u: np.ndarray, p: np.ndarray,
     path = Path(path)
     with h5py.File(path, "w") as f:
         fill_table(f, rho, u, p, cs, **attrs)
-    clear_table_cache()
+    _read_cached.cache_clear()   # rewritten in place: the same inode, maybe the same time and size
     return path
-
-
-def clear_table_cache() -> None:
-    """Forget the tables read so far: call after writing a table (a rewrite within the file system's
-    time resolution, at the same size, would not change the modification-time stamp the cache keys on)."""
-    _read_cached.cache_clear()
 
 
 def fill_table(f, rho: np.ndarray, u: np.ndarray, p: np.ndarray, cs: np.ndarray | None = None,
