@@ -67,7 +67,7 @@ def test_a_full_disk_is_not_retried_and_fails_the_task_in_one_line(tmp_path, mon
     monkeypatch.setattr(sph_task, "resolve_sph_in_process", no_child)
     out = sph_task.collision_task(sph_task.resolve_sph_in_worker, _collision(0.0), str(tmp_path), SETTINGS_A,
                                   "cpu", runtime.current().threads)
-    assert out == {sph_task.FAILED: "cannot write /x/checkpoint.h5: No space left on device; free space, then go on"}
+    assert out == {sph_task.TASK_FAILED: "cannot write /x/checkpoint.h5: No space left on device; free space, then go on"}
 
 
 def test_a_named_error_in_the_child_process_comes_back_as_its_one_line(tmp_path):
@@ -76,4 +76,4 @@ def test_a_named_error_in_the_child_process_comes_back_as_its_one_line(tmp_path)
     text = str(info.value)
     assert "settings.bogus" in text and "Traceback" not in text and "\n" not in text
     out = sph_task.collision_task(sph_task.resolve_sph_in_process, _collision(0.0), str(tmp_path), {"bogus": 1})
-    assert list(out) == [sph_task.FAILED] and "settings.bogus" in out[sph_task.FAILED]
+    assert list(out) == [sph_task.TASK_FAILED] and "settings.bogus" in out[sph_task.TASK_FAILED]

@@ -80,7 +80,7 @@ class _Unusable(RunDirError):
         self.ledger = ledger
 
 
-#: the key of an SPH task's result that failed with an error taisph names (taisph.evolve.sph_task.FAILED)
+#: the key of an SPH task's result that failed with an error taisph names (taisph.evolve.sph_task.collision_task)
 TASK_FAILED = "failed"
 
 

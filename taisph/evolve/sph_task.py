@@ -41,8 +41,6 @@ from taisph.parallel import resolve_sph
 
 log = logging.getLogger(__name__)
 ERROR_PREFIX = "taisph: error: "
-#: the key of the result of :func:`collision_task` for a collision that failed with a named error
-FAILED = TASK_FAILED
 
 
 def resolve_sph_in_process(collision: dict, collisions_dir: str, settings: dict, arch: str = "cpu",
@@ -89,14 +87,14 @@ def resolve_sph_in_worker(collision: dict, collisions_dir: str, settings: dict, 
 
 def collision_task(task: Callable[..., dict], collision: dict, collisions_dir: str, settings: dict,
                    arch: str = "cpu", threads: int = 1) -> dict:
-    """The Dask task of one SPH collision: ``task``'s outcome, or ``{FAILED: one line}`` for an error taisph
+    """The Dask task of one SPH collision: ``task``'s outcome, or ``{TASK_FAILED: one line}`` for an error taisph
     names (a :class:`taisph.errors.TaisphError`: the collision's input, a full disk).  Returned, not raised:
     such a failure is the same on every try, so the engine's retries would only repeat it, and Dask would
     print a page of traceback beside taisph's one line; anything else is raised, for the retries."""
     try:
         return task(collision, collisions_dir, settings, arch, threads)
     except TaisphError as exc:
-        return {FAILED: " ".join(str(exc).split())}
+        return {TASK_FAILED: " ".join(str(exc).split())}
 
 
 def main(argv: list[str]) -> int:
