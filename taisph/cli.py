@@ -381,8 +381,8 @@ def cmd_pipeline(args) -> int:
         log(str(exc))
         return 130
     except OSError as exc:   # a full disk after the sph stage: each stage's outputs are committed whole or not
-        raise WriteError(f"cannot write {exc.filename or args.out or 'the run directory'}: {exc.strerror or exc}; "
-                          "the stages finished before are kept: free space, then run the same command again") from exc
+        raise WriteError.of(exc, args.out or "the run directory", "the stages finished before are kept: free "
+                            "space, then run the same command again") from exc
     except KeyboardInterrupt:
         log("stopped before the first stage: run the same command again")
         return 130

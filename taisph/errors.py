@@ -39,6 +39,11 @@ class WriteError(RunDirError):
     """A file could not be written (a full disk, a quota, a failing device): the message names the file and
     how to go on; every file written before it is whole (atomic writes, :mod:`taisph.io.atomic`)."""
 
+    @classmethod
+    def of(cls, exc: OSError, where: object, then: str) -> WriteError:
+        """``cannot write FILE: REASON; THEN`` for ``exc`` (FILE its file name, else ``where``)."""
+        return cls(f"cannot write {exc.filename or where}: {exc.strerror or exc}; {then}")
+
 
 class SchedulerLost(TaisphError):
     """The Dask scheduler went away while tasks ran (it was stopped, its node died): the tasks still

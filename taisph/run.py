@@ -510,13 +510,6 @@ class Runner:
         self.checkpointed = (self.sim.t, self.sim.step_count)
         self._last_ckpt_wall = time.time()
 
-    def _write_failed_message(self, exc: OSError) -> str:
-        what = f"cannot write {exc.filename}" if exc.filename else f"cannot write to {self.run_dir}"
-        kept = "" if self.checkpointed is None else \
-            f" at t = {self.checkpointed[0]:.6g} s (step {self.checkpointed[1]})"
-        return (f"{what}: {exc.strerror or exc}; the run directory keeps its last checkpoint{kept} and every "
-                f"file written before, each whole: free space, then {self.continue_hint}")
-
     def conservation_errors(self) -> dict[str, float]:
         row = self.sim.conserved()
         ini = self.initial or row
@@ -574,7 +567,11 @@ class Runner:
             self._checkpoint()
             raise
         except OSError as exc:   # a full disk, a quota, a failing device: every file written so far is whole
-            raise WriteError(self._write_failed_message(exc)) from exc
+            kept = "" if self.checkpointed is None else \
+                f" at t = {self.checkpointed[0]:.6g} s (step {self.checkpointed[1]})"
+            raise WriteError.of(exc, f"to {self.run_dir}", f"the run directory keeps its last checkpoint{kept} "
+                                f"and every file written before, each whole: free space, then "
+                                f"{self.continue_hint}") from exc
         wall = time.time() - wall0
         steps = sim.step_count - steps0
         return RunSummary(run_dir=self.run_dir, steps=sim.step_count, rejected=sim.rejected,

@@ -179,8 +179,8 @@ def cmd_sweep(args) -> int:
     try:
         csv_path, h5_path = write_table(out, rows, meta["varied"], OUTCOME_COLUMNS)
     except OSError as exc:   # a full disk: the points' run directories and outcomes are kept, each whole
-        raise WriteError(f"cannot write {exc.filename or out}: {exc.strerror or exc}; every finished point is "
-                          f"kept: free space, then continue with 'taisph sweep --resume {out}'") from exc
+        raise WriteError.of(exc, out, "every finished point is kept: free space, then continue with "
+                            f"'taisph sweep --resume {out}'") from exc
     keys = meta["varied"]
     print("  ".join(keys + ["Q [J/kg]", "M_lr/M_t", "M_2/M_t", "D=1", "frags", "dE/E", "wall [s]", "N", "state"]))
     for r in rows:

@@ -218,8 +218,7 @@ def cmd_evolve(args) -> int:
     except OSError as exc:   # a full disk or a quota: each snapshot, ledger and report is written whole or not
         again = f"continue with 'taisph evolve --resume {out}'" if (out / "evolve.json").is_file() else \
             "run the same command again"
-        raise WriteError(f"cannot write {exc.filename or out}: {exc.strerror or exc}; every file written before "
-                          f"is whole: free space, then {again}") from exc
+        raise WriteError.of(exc, out, f"every file written before is whole: free space, then {again}") from exc
     finally:
         if engine is not None:
             engine.close()
