@@ -68,7 +68,7 @@ from taisph.errors import ConfigError, RunDirError
 from taisph.io.atomic import atomic_directory, atomic_path, is_temp_file, recover_directory
 from taisph.io.conserved import ConservedLog
 from taisph.io.digest import file_sha256
-from taisph.io.snapshots import last_snapshot_time, list_snapshots, read_snapshot_attrs, snapshot_index
+from taisph.io.snapshots import list_snapshots, reached, read_snapshot_attrs, snapshot_index
 from taisph.nbody import handoff, run_nbody
 from taisph.nbody.report import report_text
 from taisph.nbody.system import PRESET_DIR, CollisionOrbit, available_presets, load_system
@@ -251,12 +251,6 @@ def _first_difference(a, b, prefix: str = "") -> tuple[str, object, object] | No
     return None if a == b else (prefix, a, b)
 
 
-def sph_finished(run_dir: Path, end_time: float) -> bool:
-    """True if ``run_dir`` holds a snapshot at ``end_time`` (relative tolerance 1e-9)."""
-    t_last = last_snapshot_time(run_dir)
-    return t_last is not None and t_last >= end_time * (1.0 - 1e-9)
-
-
 def resolve_system_path(system: str, scenario_file: Path | None) -> str:
     """A preset name stays as it is; a relative file path is taken relative to the scenario's folder
     (unless it exists relative to the working directory)."""
@@ -345,7 +339,7 @@ def _stage_sph(scenario_path: Path, scenario: Scenario, overrides: list[str], ru
                 raise RunDirError(f"{run_dir} holds a run of another scenario (besides end_time): use --redo "
                                   "sph to replace it, or another --out")
             resume_overrides = [f"simulation.end_time={now!r}"]
-        if not resume_overrides and sph_finished(run_dir, end):
+        if not resume_overrides and reached(run_dir, end):
             log(f"sph: reused ({run_dir} holds a finished run, t = {end:g} s)")
             return "reused", {}
         if (run_dir / "checkpoint.h5").is_file():
@@ -594,4 +588,4 @@ def run_pipeline(
 
 
 __all__ = ["STAGES", "PipelineResult", "PipelineStopped", "default_collision_orbit", "read_fragment_tables",
-           "resolve_system_path", "run_pipeline", "sph_finished"]
+           "resolve_system_path", "run_pipeline"]

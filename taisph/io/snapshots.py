@@ -172,16 +172,16 @@ def read_snapshot_attrs(path: Path | str) -> dict[str, object]:
     return _read_checked(path, _attrs)
 
 
-def last_snapshot_time(run_dir: Path | str) -> float | None:
-    """Time of the last snapshot of ``run_dir``; None if it has none (or no snapshot directory), or if the
-    last one cannot be read (:func:`read_snapshot_attrs`): the run is then not finished, and its resume
-    sets that snapshot aside and, where the checkpoint holds its state, writes it again
-    (:meth:`taisph.run.Runner.resume`)."""
+def reached(run_dir: Path | str, end_time: float) -> bool:
+    """True if the last snapshot of ``run_dir`` is at ``end_time`` (relative tolerance 1e-9) or later: the run
+    is finished.  False if it has none (or no snapshot directory), or if the last one cannot be read
+    (:func:`read_snapshot_attrs`): its resume then sets that snapshot aside and, where the checkpoint holds
+    its state, writes it again (:meth:`taisph.run.Runner.resume`)."""
     try:
         snaps = list_snapshots(run_dir)
-        return float(read_snapshot_attrs(snaps[-1])["time"]) if snaps else None
+        return bool(snaps) and float(read_snapshot_attrs(snaps[-1])["time"]) >= end_time * (1.0 - 1e-9)
     except RunDirError:
-        return None
+        return False
 
 
 def list_snapshots(run_dir: Path | str) -> list[Path]:

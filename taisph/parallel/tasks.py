@@ -32,7 +32,7 @@ from taisph.config import Scenario, load_scenario
 from taisph.config.loader import read_toml, validate_scenario
 from taisph.errors import RunDirError
 from taisph.io.json_seal import read_sealed_cache, write_sealed_json
-from taisph.io.snapshots import last_snapshot_time
+from taisph.io.snapshots import reached
 from taisph.run import Runner
 
 SUMMARY = "task.json"
@@ -94,9 +94,8 @@ def run_scenario(scenario_path: str | Path, run_dir: str | Path, overrides: list
         elif diff:
             raise RunDirError(f"{run_dir} holds a run of another scenario ({diff[0]} differs): remove it or "
                               "choose another run directory")
-        t_last = last_snapshot_time(run_dir)
         summary_file = run_dir / SUMMARY
-        finished = not resume_overrides and t_last is not None and t_last >= end * (1.0 - 1e-9)
+        finished = not resume_overrides and reached(run_dir, end)
         # a damaged summary is not reused: the run is resumed at its end, the same summary but the wall times
         summary = read_sealed_cache("run summary", summary_file, SUMMARY_KEYS) if finished else None
         if summary is not None:
