@@ -30,7 +30,9 @@ No import here is inside a function to break a cycle.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
+from pathlib import Path
 
 from taisph.campaign import cli as campaign_cli
 from taisph.errors import TaisphError, WriteError
@@ -171,48 +173,53 @@ def cmd_run(args) -> int:
     from rich.table import Table
 
     from taisph.config import load_scenario
+    from taisph.io.lock import exclusive
     from taisph.run import Runner, plan_resume
 
     console = Console(stderr=True, soft_wrap=True)   # status lines stay one line (never wrapped at 80 columns)
     max_particles = _max_particles(args.max_particles)
-    if args.resume:
-        for given, what in ((args.scenario, f"a scenario file ({args.scenario})"), (args.out, "--out"),
-                            (args.overwrite, "--overwrite")):
-            if given:
-                raise TaisphError(f"taisph run --resume {args.resume}: {what} cannot be given with --resume (a "
-                                  "resumed run keeps RUN_DIR/scenario.toml; change only simulation.end_time, "
-                                  "simulation.output_interval, simulation.max_steps or runtime.threads with --set)")
-        plan = plan_resume(args.resume, args.overrides)
-        rt = _init_runtime(plan.scenario.runtime, args.arch, args.threads)
-        runner = Runner.resume(args.resume, plan=plan)
-        console.print(f"resuming {args.resume} at t = {runner.sim.t:.6g} s (step {runner.sim.step_count})",
-                      markup=False)
-    else:
-        if not args.scenario:
-            raise TaisphError("taisph run: give a SCENARIO.toml or --resume RUN_DIR")
-        scenario = load_scenario(args.scenario, args.overrides + ([f"runtime.arch={args.arch}"] if args.arch else []))
-        rt = _init_runtime(scenario.runtime, args.arch, args.threads)
-        runner = Runner.fresh(args.scenario, args.out, args.overrides, overwrite=args.overwrite,
-                              arch=args.arch, scenario=scenario, max_particles=max_particles)
-    for note in runner.notes:
-        print(f"taisph: {note}", file=sys.stderr, flush=True)
-    console.print(f"{runner.sim.n:,} particles, dim {runner.sim.dim}; {rt.describe()}", markup=False)
-    rep = getattr(runner.sim, "relax_report", None)
-    if rep is not None:
-        state = "settled" if rep.settled else "NOT settled (raise relax.max_steps or lower relax.damping)"
-        console.print(f"relaxation: {state} after {rep.steps} steps ({rep.time:.3g} s): max|v| = {rep.v_max:.3g} m/s "
-                      f"= {rep.v_max / rep.v_ref:.2g} v_ref")
-    try:
-        summary = runner.run(progress=not args.quiet)
-    except KeyboardInterrupt:
-        console.print(f"stopped at t = {runner.sim.t:.6g} s; the checkpoint is written: continue with "
-                      f"'taisph run --resume {runner.run_dir}'", markup=False)
-        return 130
-    table = Table(title=f"taisph run {runner.scenario.simulation.name}: done", show_header=False)
-    for k, v in summary.lines():
-        table.add_row(k, v)
-    Console().print(table)
-    return 0
+    with contextlib.ExitStack() as held:
+        if args.resume:
+            for given, what in ((args.scenario, f"a scenario file ({args.scenario})"), (args.out, "--out"),
+                                (args.overwrite, "--overwrite")):
+                if given:
+                    raise TaisphError(f"taisph run --resume {args.resume}: {what} cannot be given with --resume (a "
+                                      "resumed run keeps RUN_DIR/scenario.toml; change only simulation.end_time, "
+                                      "simulation.output_interval, simulation.max_steps or runtime.threads with --set)")
+            plan = plan_resume(args.resume, args.overrides)
+            held.enter_context(exclusive(plan.run_dir))   # one process at a time writes a run directory
+            rt = _init_runtime(plan.scenario.runtime, args.arch, args.threads)
+            runner = Runner.resume(args.resume, plan=plan)
+            console.print(f"resuming {args.resume} at t = {runner.sim.t:.6g} s (step {runner.sim.step_count})",
+                          markup=False)
+        else:
+            if not args.scenario:
+                raise TaisphError("taisph run: give a SCENARIO.toml or --resume RUN_DIR")
+            arch = [f"runtime.arch={args.arch}"] if args.arch else []
+            scenario = load_scenario(args.scenario, args.overrides + arch)
+            rt = _init_runtime(scenario.runtime, args.arch, args.threads)
+            held.enter_context(exclusive(Path(args.out) if args.out else Path("runs") / scenario.simulation.name))
+            runner = Runner.fresh(args.scenario, args.out, args.overrides, overwrite=args.overwrite,
+                                  arch=args.arch, scenario=scenario, max_particles=max_particles)
+        for note in runner.notes:
+            print(f"taisph: {note}", file=sys.stderr, flush=True)
+        console.print(f"{runner.sim.n:,} particles, dim {runner.sim.dim}; {rt.describe()}", markup=False)
+        rep = getattr(runner.sim, "relax_report", None)
+        if rep is not None:
+            state = "settled" if rep.settled else "NOT settled (raise relax.max_steps or lower relax.damping)"
+            console.print(f"relaxation: {state} after {rep.steps} steps ({rep.time:.3g} s): max|v| = "
+                          f"{rep.v_max:.3g} m/s = {rep.v_max / rep.v_ref:.2g} v_ref")
+        try:
+            summary = runner.run(progress=not args.quiet)
+        except KeyboardInterrupt:
+            console.print(f"stopped at t = {runner.sim.t:.6g} s; the checkpoint is written: continue with "
+                          f"'taisph run --resume {runner.run_dir}'", markup=False)
+            return 130
+        table = Table(title=f"taisph run {runner.scenario.simulation.name}: done", show_header=False)
+        for k, v in summary.lines():
+            table.add_row(k, v)
+        Console().print(table)
+        return 0
 
 
 def _checked_scene(path: str, overrides: list[str], max_particles: int | None):

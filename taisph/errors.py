@@ -45,6 +45,11 @@ class WriteError(RunDirError):
         return cls(f"cannot write {exc.filename or where}: {exc.strerror or exc}; {then}")
 
 
+class DirectoryInUse(RunDirError):
+    """Another process writes this run directory now (:func:`taisph.io.lock.exclusive`): the message names
+    it and the holder (pid, host, command, since when)."""
+
+
 class SchedulerLost(TaisphError):
     """The Dask scheduler went away while tasks ran (it was stopped, its node died): the tasks still
     pending are lost, what they wrote to disk is kept (each run resumes from its checkpoint)."""

@@ -68,6 +68,7 @@ from taisph.errors import ConfigError, RunDirError
 from taisph.io.atomic import atomic_directory, atomic_path, is_temp_file, recover_directory
 from taisph.io.conserved import ConservedLog
 from taisph.io.digest import file_sha256
+from taisph.io.lock import entries, exclusive
 from taisph.io.snapshots import list_snapshots, reached, read_snapshot_attrs, snapshot_index
 from taisph.nbody import handoff, run_nbody
 from taisph.nbody.report import report_text
@@ -349,7 +350,7 @@ def _stage_sph(scenario_path: Path, scenario: Scenario, overrides: list[str], ru
         else:
             raise RunDirError(f"{run_dir} has a scenario.toml but no checkpoint.h5: use --redo sph")
     else:
-        if not redo and run_dir.is_dir() and any(run_dir.iterdir()):
+        if not redo and entries(run_dir):
             raise RunDirError(f"{run_dir} is not empty and holds no SPH run (no scenario.toml): use --redo sph "
                               "to write into it anyway, or another --out")
         runner = Runner.fresh(scenario_path, run_dir, overrides, overwrite=redo, arch=arch)
@@ -528,63 +529,64 @@ def run_pipeline(
         # an explicit orbit is checked now, not after the SPH run (only the default needs the fragments)
         _collision_orbit(collision, pcfg.collision, spec, 0.0, src)
 
-    stages: dict[str, str] = {}
-    wall: dict[str, float] = {}
-    notes: list[str] = []
+    with exclusive(run_dir, what="pipeline run directory"):   # one process at a time (taisph.io.lock)
+        stages: dict[str, str] = {}
+        wall: dict[str, float] = {}
+        notes: list[str] = []
 
-    t0 = time.perf_counter()
-    with _stopped_in("sph", run_dir):
-        stages["sph"], sph_extra = _stage_sph(scenario_path, cfg, overrides, run_dir, "sph" in redo_from,
-                                              progress, arch, log)
-    wall["sph"] = time.perf_counter() - t0
-    # whatever the SPH stage did, the fragments stage checks the snapshot's hash against its stamp
-    t0 = time.perf_counter()
-    with _stopped_in("fragments", run_dir):
-        stages["fragments"], frag_h5, frag_summary = _stage_fragments(run_dir, pcfg, b, excl,
-                                                                      "fragments" in redo_from, log)
-    wall["fragments"] = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        with _stopped_in("sph", run_dir):
+            stages["sph"], sph_extra = _stage_sph(scenario_path, cfg, overrides, run_dir, "sph" in redo_from,
+                                                  progress, arch, log)
+        wall["sph"] = time.perf_counter() - t0
+        # whatever the SPH stage did, the fragments stage checks the snapshot's hash against its stamp
+        t0 = time.perf_counter()
+        with _stopped_in("fragments", run_dir):
+            stages["fragments"], frag_h5, frag_summary = _stage_fragments(run_dir, pcfg, b, excl,
+                                                                          "fragments" in redo_from, log)
+        wall["fragments"] = time.perf_counter() - t0
 
-    t0 = time.perf_counter()
-    wf = frag_summary["total_water_mass"] / frag_summary["total_mass"] if frag_summary["total_mass"] > 0 else 0.0
-    orbit, where = _collision_orbit(collision, pcfg.collision, spec, wf, src)
-    with _stopped_in("nbody", run_dir):
-        stages["nbody"], water = _stage_nbody(run_dir, frag_h5, spec, orbit, where, pcfg, years, cut,
-                                              "nbody" in redo_from, log, notes)
-    wall["nbody"] = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        wf = frag_summary["total_water_mass"] / frag_summary["total_mass"] if frag_summary["total_mass"] > 0 else 0.0
+        orbit, where = _collision_orbit(collision, pcfg.collision, spec, wf, src)
+        with _stopped_in("nbody", run_dir):
+            stages["nbody"], water = _stage_nbody(run_dir, frag_h5, spec, orbit, where, pcfg, years, cut,
+                                                  "nbody" in redo_from, log, notes)
+        wall["nbody"] = time.perf_counter() - t0
 
-    with _stopped_in("report", run_dir):
-        log(f"report: writing {run_dir / REPORT}" + (" and the plots" if plots else ""))
-        report = {
-            "taisph_pipeline": 1,
-            "scenario": src,
-            "run_dir": str(run_dir),
-            "stages": stages,
-            "wall_s": wall,
-            "settings": {"system": system_name, "nbody_years": years, "mass_cut_kg": cut, "linking_length": b,
-                         "exclude_damaged": excl, "handoff": pcfg.handoff, "collision": orbit.model_dump(),
-                         "collision_from": where, "integrator": pcfg.integrator},
-            "sph": _sph_report(run_dir, cfg, sph_extra),
-            "fragments": frag_summary,
-            "water": water,
-            "notes": notes,
-        }
-        report_path = run_dir / REPORT
-        _write_json(report_path, report)
+        with _stopped_in("report", run_dir):
+            log(f"report: writing {run_dir / REPORT}" + (" and the plots" if plots else ""))
+            report = {
+                "taisph_pipeline": 1,
+                "scenario": src,
+                "run_dir": str(run_dir),
+                "stages": stages,
+                "wall_s": wall,
+                "settings": {"system": system_name, "nbody_years": years, "mass_cut_kg": cut, "linking_length": b,
+                             "exclude_damaged": excl, "handoff": pcfg.handoff, "collision": orbit.model_dump(),
+                             "collision_from": where, "integrator": pcfg.integrator},
+                "sph": _sph_report(run_dir, cfg, sph_extra),
+                "fragments": frag_summary,
+                "water": water,
+                "notes": notes,
+            }
+            report_path = run_dir / REPORT
+            _write_json(report_path, report)
 
-        plot_files: list[Path] = []
-        if plots:
-            t0 = time.perf_counter()
-            plot_files = plot_run(run_dir)
-            wall["plots"] = time.perf_counter() - t0
-            stages["plots"] = "ran"
-            log(f"plots: {len(plot_files)} PNGs in {run_dir / 'plots'}")
-        else:
-            stages["plots"] = "skipped"
-        report["stages"], report["wall_s"] = stages, wall
-        report["plots"] = [str(p) for p in plot_files]
-        _write_json(report_path, report)
-    return PipelineResult(run_dir=run_dir, report=report, report_path=report_path, stages=stages, wall_s=wall,
-                          fragments_summary=frag_summary, water_report=water, plots=plot_files, notes=notes)
+            plot_files: list[Path] = []
+            if plots:
+                t0 = time.perf_counter()
+                plot_files = plot_run(run_dir)
+                wall["plots"] = time.perf_counter() - t0
+                stages["plots"] = "ran"
+                log(f"plots: {len(plot_files)} PNGs in {run_dir / 'plots'}")
+            else:
+                stages["plots"] = "skipped"
+            report["stages"], report["wall_s"] = stages, wall
+            report["plots"] = [str(p) for p in plot_files]
+            _write_json(report_path, report)
+        return PipelineResult(run_dir=run_dir, report=report, report_path=report_path, stages=stages, wall_s=wall,
+                              fragments_summary=frag_summary, water_report=water, plots=plot_files, notes=notes)
 
 
 __all__ = ["STAGES", "PipelineResult", "PipelineStopped", "default_collision_orbit", "read_fragment_tables",

@@ -53,6 +53,7 @@ from taisph.io import (
 )
 from taisph.io.atomic import fault_point
 from taisph.io.conserved import DEFAULT_COLUMNS
+from taisph.io.lock import entries, exclusive
 from taisph.io.snapshots import move_damaged_snapshots, snapshot_path
 from taisph.setup.lattice import particle_volume
 from taisph.setup.relax import relax_if_requested
@@ -73,6 +74,17 @@ DEFAULT_MAX_PARTICLES = 20_000_000
 RUN_OUTPUTS = ("snapshots", "checkpoint.h5", "conserved.csv", "failed_state.h5", "scenario.toml",
                "resume_log.toml",
                "fragments", "nbody", "plots", "report.json", "pipeline.json")
+
+
+def _remove_outputs(run_dir: Path) -> None:
+    """Delete the :data:`RUN_OUTPUTS` of ``run_dir`` (``--overwrite``, or a fresh run that failed to start)."""
+    for name in RUN_OUTPUTS:
+        p = run_dir / name
+        if p.is_dir():
+            shutil.rmtree(p)
+        elif p.exists():
+            p.unlink()
+
 
 _NEIGHBOUR_WIDTH = {1: 16, 2: 48, 3: 112}   # neighbour-list slots per particle (taisph.sph.neighbors)
 _EOS_NEEDS_U = ("ideal_gas", "tillotson")   # EOS whose pressure needs u >= 0 (thermal energy)
@@ -371,7 +383,7 @@ class Runner:
         run_dir = Path(run_dir) if run_dir else Path("runs") / scenario.simulation.name
         if run_dir.exists() and not run_dir.is_dir():
             raise RunDirError(f"run directory {run_dir} is a file, not a directory: give another --out")
-        existing = run_dir.is_dir() and any(run_dir.iterdir())
+        existing = bool(entries(run_dir))
         if existing and not overwrite:
             if (run_dir / "checkpoint.h5").is_file():
                 raise RunDirError(f"run directory {run_dir} is not empty: continue it with "
@@ -389,32 +401,32 @@ class Runner:
             # continues from its checkpoint, which holds the relaxed state)
             relax_if_requested(runner.sim)   # keeps its report as runner.sim.relax_report
         # only now, with the new run built, does the old one go: everything derived from it, so that no
-        # later stage mixes old tables with new snapshots
-        if existing:
-            for name in RUN_OUTPUTS:
-                p = run_dir / name
-                if p.is_dir():
-                    shutil.rmtree(p)
-                elif p.exists():
-                    p.unlink()
-        created = not run_dir.exists()
-        try:
-            run_dir.mkdir(parents=True, exist_ok=True)
-            atomic_write_text(run_dir / "scenario.toml", scenario_to_toml(scenario))
-            runner.log = ConservedLog(run_dir / "conserved.csv", COLUMNS)
-            runner._output()
-        except OSError as exc:
-            if created:
-                shutil.rmtree(run_dir, ignore_errors=True)
-            again = "nothing was kept: run the same command again" if created else \
-                "run it again with --overwrite"
-            raise WriteError(f"cannot write the run directory {run_dir}: {exc.strerror or exc}"
-                              f"{f' ({exc.filename})' if exc.filename else ''}; {again} once the file "
-                              "system takes it") from None
-        except BaseException:
-            if created:
-                shutil.rmtree(run_dir, ignore_errors=True)
-            raise
+        # later stage mixes old tables with new snapshots.  Under the directory's lock (taisph.io.lock): the
+        # check above is made again, as another process may have started a run in it since
+        with exclusive(run_dir):
+            existing = bool(entries(run_dir))
+            if existing and not overwrite:
+                raise RunDirError(f"run directory {run_dir} is not empty: another process started a run in it "
+                                  f"just now; continue it with 'taisph run --resume {run_dir}' once it ends")
+            if existing:
+                _remove_outputs(run_dir)
+            try:
+                run_dir.mkdir(parents=True, exist_ok=True)   # made by the lock, unless it goes unlocked
+                atomic_write_text(run_dir / "scenario.toml", scenario_to_toml(scenario))
+                runner.log = ConservedLog(run_dir / "conserved.csv", COLUMNS)
+                runner._output()
+            except OSError as exc:
+                if not existing:
+                    _remove_outputs(run_dir)
+                again = "nothing was kept: run the same command again" if not existing else \
+                    "run it again with --overwrite"
+                raise WriteError(f"cannot write the run directory {run_dir}: {exc.strerror or exc}"
+                                  f"{f' ({exc.filename})' if exc.filename else ''}; {again} once the file "
+                                  "system takes it") from None
+            except BaseException:
+                if not existing:
+                    _remove_outputs(run_dir)
+                raise
         return runner
 
     @classmethod
@@ -428,39 +440,40 @@ class Runner:
         scen_file = run_dir / "scenario.toml"
         scenario = plan.scenario
         runner = cls(scenario, run_dir, source=str(scen_file))
-        arrays, meta = read_checkpoint(run_dir / "checkpoint.h5")
-        runner.sim.restore(arrays, meta["simulation"])
-        runner.checkpointed = (runner.sim.t, runner.sim.step_count)
-        runner.next_output = int(meta["next_output"])
-        runner.initial = meta.get("initial")
-        runner.scales = meta.get("scales", {})
-        origin = meta.get("output_origin")
-        runner.output_origin = (int(origin[0]), float(origin[1])) if origin else (0, 0.0)
-        t = runner.sim.t
-        changed = {k for k, _, _ in plan.changes}
-        if "simulation.end_time" in changed and scenario.simulation.end_time <= t * (1 + 1e-12):
-            raise ConfigError(str(scen_file), "simulation.end_time", scenario.simulation.end_time,
-                              f"the run is already at t = {t:.6g} s: give a later end time")
-        if "simulation.output_interval" in changed:   # the new interval counts from now, no index gaps
-            runner.output_origin = (runner.next_output - 1, t)
-        runner._schedule()
-        moved = move_damaged_snapshots(run_dir)
-        k = runner.next_output - 1
-        last = snapshot_path(run_dir, k)
-        rewrite = k >= 0 and meta.get("written_with_output") == k and not last.exists()
-        for old, new, why in moved:
-            lost = "written again from the checkpoint, which holds its state" if rewrite and old == last else \
-                "its output is lost, the run continues from its checkpoint"
-            runner.notes.append(f"snapshot {old} is damaged ({why}): moved to {new}; {lost}")
-        if rewrite:   # the checkpoint was written with this output: the same snapshot, to the last bit
-            write_snapshot(run_dir, k, runner.sim.arrays(), runner.sim.attrs())
-            write_xdmf(run_dir)
-        if plan.changes:
-            atomic_write_text(scen_file, scenario_to_toml(scenario))
-            runner.notes.append("changed on resume: " + ", ".join(f"{k} {a} -> {b}" for k, a, b in plan.changes))
-        _append_resume_log(run_dir, t, runner.sim.step_count, plan.changes)
-        runner.log = ConservedLog(run_dir / "conserved.csv", COLUMNS, resume=True)
-        runner.log.truncate_after(t * (1 + 1e-12))
+        with exclusive(run_dir):   # taisph.io.lock: no other process writes it meanwhile
+            arrays, meta = read_checkpoint(run_dir / "checkpoint.h5")
+            runner.sim.restore(arrays, meta["simulation"])
+            runner.checkpointed = (runner.sim.t, runner.sim.step_count)
+            runner.next_output = int(meta["next_output"])
+            runner.initial = meta.get("initial")
+            runner.scales = meta.get("scales", {})
+            origin = meta.get("output_origin")
+            runner.output_origin = (int(origin[0]), float(origin[1])) if origin else (0, 0.0)
+            t = runner.sim.t
+            changed = {k for k, _, _ in plan.changes}
+            if "simulation.end_time" in changed and scenario.simulation.end_time <= t * (1 + 1e-12):
+                raise ConfigError(str(scen_file), "simulation.end_time", scenario.simulation.end_time,
+                                  f"the run is already at t = {t:.6g} s: give a later end time")
+            if "simulation.output_interval" in changed:   # the new interval counts from now, no index gaps
+                runner.output_origin = (runner.next_output - 1, t)
+            runner._schedule()
+            moved = move_damaged_snapshots(run_dir)
+            k = runner.next_output - 1
+            last = snapshot_path(run_dir, k)
+            rewrite = k >= 0 and meta.get("written_with_output") == k and not last.exists()
+            for old, new, why in moved:
+                lost = "written again from the checkpoint, which holds its state" if rewrite and old == last else \
+                    "its output is lost, the run continues from its checkpoint"
+                runner.notes.append(f"snapshot {old} is damaged ({why}): moved to {new}; {lost}")
+            if rewrite:   # the checkpoint was written with this output: the same snapshot, to the last bit
+                write_snapshot(run_dir, k, runner.sim.arrays(), runner.sim.attrs())
+                write_xdmf(run_dir)
+            if plan.changes:
+                atomic_write_text(scen_file, scenario_to_toml(scenario))
+                runner.notes.append("changed on resume: " + ", ".join(f"{k} {a} -> {b}" for k, a, b in plan.changes))
+            _append_resume_log(run_dir, t, runner.sim.step_count, plan.changes)
+            runner.log = ConservedLog(run_dir / "conserved.csv", COLUMNS, resume=True)
+            runner.log.truncate_after(t * (1 + 1e-12))
         return runner
 
     # ------------------------------------------------------------------ outputs
@@ -529,7 +542,13 @@ class Runner:
 
     # ------------------------------------------------------------------ the loop
     def run(self, progress: bool = True) -> RunSummary:
-        """Integrate to the end time, writing every output; returns the summary."""
+        """Integrate to the end time, writing every output; returns the summary.  Holds the run directory's
+        lock (:func:`taisph.io.lock.exclusive`) meanwhile: another process writing it raises
+        :class:`taisph.errors.DirectoryInUse` before the first step."""
+        with exclusive(self.run_dir):
+            return self._run(progress)
+
+    def _run(self, progress: bool) -> RunSummary:
         sim = self.sim
         end = self.scenario.simulation.end_time
         max_steps = self.scenario.simulation.max_steps

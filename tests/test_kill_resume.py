@@ -1,6 +1,7 @@
 """A run killed with SIGKILL in the middle leaves only complete files, and ``taisph run --resume`` continues it
 to the same final state, bit for bit, as a run straight through (checkpoints are written at every output)."""
 
+import json
 import os
 import signal
 import subprocess
@@ -17,6 +18,7 @@ from taisph.cli import main
 from taisph.io import list_snapshots, read_snapshot
 from taisph.io.atomic import is_temp_file
 from taisph.io.conserved import ConservedLog
+from taisph.io.lock import LOCK_NAME
 from taisph.run import Runner
 
 from .helpers import scenario
@@ -52,6 +54,8 @@ def _read_everything(run_dir: Path) -> list[Path]:
             tomllib.loads(p.read_text())
         elif p.suffix == ".xdmf":
             ET.parse(p)
+        elif p.name == LOCK_NAME:   # the killed run's lock file: its lock went with it (taisph.io.lock)
+            assert json.loads(p.read_text())["pid"] > 0
         else:
             raise AssertionError(f"unexpected file in the run directory: {p}")
     return temps
@@ -111,8 +115,10 @@ def test_kill_9_then_resume_is_bit_exact(tmp_path, straight) -> None:
     assert 2 <= n_at_kill < 17                            # killed mid-run: 17 outputs (t = 0 ... 8) at the end
     temps = _read_everything(killed)                      # every complete file is readable, none truncated
     assert all(p.name.startswith(".") for p in temps)     # leftovers are hidden temporaries, ignored by listings
+    assert (killed / LOCK_NAME).is_file()                 # its lock file stays, not its lock: resume takes it
 
     assert main(["run", "--resume", str(killed), "--quiet"]) == 0
+    assert not (killed / LOCK_NAME).exists()
     _read_everything(killed)
     _same_as_straight(killed, straight)
 

@@ -155,6 +155,7 @@ def cmd_sweep(args) -> int:
         write_sweep_file,
     )
     from taisph.campaign.table import write_table
+    from taisph.io.lock import exclusive
 
     _check_engine_args(args)
     meta, points = _sweep_inputs(args)
@@ -164,23 +165,24 @@ def cmd_sweep(args) -> int:
         if (old["scenario"], old["overrides"]) != (meta["scenario"], meta["overrides"]):
             raise RunDirError(f"{out}: holds a sweep of {old['scenario']} (overrides {old['overrides']}): "
                               f"taisph sweep --resume {out} continues it, or choose another --out")
-    engine = _engine(args, meta)          # started before anything is written: a bad scheduler leaves nothing
-    try:
-        write_sweep_file(out, meta | {"out": str(out)})
-        print(f"taisph sweep: {len(points)} points in {out}/{POINTS_DIR}/", file=sys.stderr, flush=True)
-        rows = run_points(engine, meta["scenario"], points, out / POINTS_DIR, meta["overrides"], meta["target"],
-                          progress=_progress(args.quiet))
-    except SchedulerLost as exc:
-        raise SchedulerLost(f"{exc}: the points finished so far and the others' checkpoints are kept; with a "
-                            f"scheduler again, continue with 'taisph sweep --resume {out}' (--scheduler "
-                            "ADDRESS for another one)") from None
-    finally:
-        engine.close()
-    try:
-        csv_path, h5_path = write_table(out, rows, meta["varied"], OUTCOME_COLUMNS)
-    except OSError as exc:   # a full disk: the points' run directories and outcomes are kept, each whole
-        raise WriteError.of(exc, out, "every finished point is kept: free space, then continue with "
-                            f"'taisph sweep --resume {out}'") from exc
+    with exclusive(out, what="sweep directory"):   # one process at a time (taisph.io.lock)
+        engine = _engine(args, meta)          # started before anything is written: a bad scheduler leaves nothing
+        try:
+            write_sweep_file(out, meta | {"out": str(out)})
+            print(f"taisph sweep: {len(points)} points in {out}/{POINTS_DIR}/", file=sys.stderr, flush=True)
+            rows = run_points(engine, meta["scenario"], points, out / POINTS_DIR, meta["overrides"], meta["target"],
+                              progress=_progress(args.quiet))
+        except SchedulerLost as exc:
+            raise SchedulerLost(f"{exc}: the points finished so far and the others' checkpoints are kept; with a "
+                                f"scheduler again, continue with 'taisph sweep --resume {out}' (--scheduler "
+                                "ADDRESS for another one)") from None
+        finally:
+            engine.close()
+        try:
+            csv_path, h5_path = write_table(out, rows, meta["varied"], OUTCOME_COLUMNS)
+        except OSError as exc:   # a full disk: the points' run directories and outcomes are kept, each whole
+            raise WriteError.of(exc, out, "every finished point is kept: free space, then continue with "
+                                f"'taisph sweep --resume {out}'") from exc
     keys = meta["varied"]
     print("  ".join(keys + ["Q [J/kg]", "M_lr/M_t", "M_2/M_t", "D=1", "frags", "dE/E", "wall [s]", "N", "state"]))
     for r in rows:
@@ -217,6 +219,7 @@ def cmd_qstar(args) -> int:
     from taisph.campaign.qstar import measure_qstar, qstar_from_points, qstar_text
     from taisph.campaign.table import read_table
     from taisph.config import load_scenario
+    from taisph.io.lock import exclusive
 
     _check_engine_args(args)
     if args.from_sweep:
@@ -240,14 +243,15 @@ def cmd_qstar(args) -> int:
     base = load_scenario(args.scenario, args.overrides)
     _check_target(args.target, [base])
     out = Path(args.out) if args.out else Path("runs") / f"qstar_{base.simulation.name}"
-    engine = _engine(args)
-    try:
-        per_round = args.per_round or max(engine.n_workers, 1)
-        result = measure_qstar(engine, args.scenario, out, args.vary_projectile, lo, hi, args.overrides,
-                               args.target, progress=_progress(args.quiet), per_round=per_round,
-                               rel_width=args.rel_width, max_rounds=args.max_rounds)
-    finally:
-        engine.close()
+    with exclusive(out, what="Q* directory"):   # one process at a time (taisph.io.lock)
+        engine = _engine(args)
+        try:
+            per_round = args.per_round or max(engine.n_workers, 1)
+            result = measure_qstar(engine, args.scenario, out, args.vary_projectile, lo, hi, args.overrides,
+                                   args.target, progress=_progress(args.quiet), per_round=per_round,
+                                   rel_width=args.rel_width, max_rounds=args.max_rounds)
+        finally:
+            engine.close()
     print(qstar_text(result))
     print(f"result: {out / 'qstar.json'}; table: {out / 'outcomes.csv'}")
     return 0

@@ -89,6 +89,8 @@ Scenario generation (the rules; every number is written into the generated file'
 * **Identity**: the scenario file holds only the physical inputs (no collision id or time), and its directory
   is ``collisions_dir/<first 16 hex digits of the SHA-256 of the file's text>/``: the same collision (the
   same masses, compositions, speed, angle and settings) reuses a finished run and resumes a half-run one.
+  A run that another process computes now (two campaigns sharing ``--collisions-dir``) is waited for
+  (:func:`taisph.io.lock.exclusive` on its ``run`` folder), then reused.
 
 Outcome
 -------
@@ -127,6 +129,7 @@ import tomli_w
 from taisph.analysis.fragments import analyse_run
 from taisph.errors import ConfigError
 from taisph.io.atomic import atomic_write_text
+from taisph.io.lock import exclusive
 from taisph.materials.library import load_material
 from taisph.parallel.tasks import run_scenario
 from taisph.setup.impact import impact_geometry
@@ -448,6 +451,11 @@ def resolve_sph(collision: dict, collisions_dir: str | Path, settings: dict | No
     scen = folder / "scenario.toml"
     if not scen.is_file() or scen.read_text() != text:
         atomic_write_text(scen, text)
+    with exclusive(folder / "run", wait=True):   # the run, its analysis and the outcome file: one process
+        return _outcome(collision, folder, scen, derived, s, wall0)
+
+
+def _outcome(collision: dict, folder: Path, scen: Path, derived: dict, s: dict, wall0: float) -> dict:
     run = run_scenario(scen, folder / "run", require_end=False)
     res = analyse_run(folder / "run", "last", float(s["linking_length"]))
     agg, tot = res.aggregates, res.fragments.totals

@@ -32,6 +32,7 @@ from taisph.config import Scenario, load_scenario
 from taisph.config.loader import read_toml, validate_scenario
 from taisph.errors import RunDirError
 from taisph.io.json_seal import read_sealed_cache, write_sealed_json
+from taisph.io.lock import exclusive
 from taisph.io.snapshots import reached
 from taisph.run import Runner
 
@@ -74,10 +75,20 @@ def run_scenario(scenario_path: str | Path, run_dir: str | Path, overrides: list
     momentum, energy, as :meth:`taisph.run.Runner.conservation_errors`).  With ``require_end`` a run
     that stops before ``end_time`` (``simulation.max_steps``) raises :class:`RunDirError`; without, its
     summary says ``complete = False`` and the run can be resumed later with a larger ``max_steps``.
+
+    Where another process writes ``run_dir`` (the same collision of two campaigns sharing a collisions
+    directory, a task Dask runs twice), this waits for it and then reuses or resumes its run
+    (:func:`taisph.io.lock.exclusive`).
     """
     wall0 = time.perf_counter()
     scenario_path = Path(scenario_path)
     run_dir = Path(run_dir)
+    with exclusive(run_dir, wait=True):   # a run another process writes (a shared collisions directory): wait
+        return _run_scenario(scenario_path, run_dir, overrides, require_end, wall0)
+
+
+def _run_scenario(scenario_path: Path, run_dir: Path, overrides: list[str] | None, require_end: bool,
+                  wall0: float) -> dict:
     overrides = list(overrides or [])
     scenario = load_scenario(scenario_path, overrides)
     end = scenario.simulation.end_time
