@@ -282,7 +282,8 @@ def _get(model, key: str):
 
 
 def plan_resume(run_dir: str | Path, overrides: list[str] | None = None) -> ResumePlan:
-    """Check that ``run_dir`` can be resumed and that ``overrides`` touch only :data:`RESUME_KEYS`."""
+    """Check that ``run_dir`` can be resumed and that ``overrides`` change only :data:`RESUME_KEYS` (another key
+    given the value the run has is no change: a job script may pass its ``--set`` to every attempt)."""
     run_dir = Path(run_dir)
     scen_file = run_dir / "scenario.toml"
     if not run_dir.is_dir():
@@ -294,7 +295,8 @@ def plan_resume(run_dir: str | Path, overrides: list[str] | None = None) -> Resu
     started = validate_scenario(copy.deepcopy(data), str(scen_file))
     for item in overrides or []:
         key = item.split("=", 1)[0].strip()
-        if "=" in item and key not in RESUME_KEYS:
+        if "=" in item and key not in RESUME_KEYS and validate_scenario(
+                apply_overrides(copy.deepcopy(data), [item], str(scen_file)), str(scen_file)) != started:
             raise ConfigError(str(scen_file), key, parse_value(item.split("=", 1)[1]),
                               f"cannot change on --resume: the run continues with the physics, geometry and "
                               f"numerics it started with (allowed: {', '.join(RESUME_KEYS)}); start a new "

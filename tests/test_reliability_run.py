@@ -204,13 +204,26 @@ def test_resume_refuses_physics_and_geometry_changes(tmp_path, capsys) -> None:
     out = tmp_path / "run"
     _small_run(out)
     before = (out / "scenario.toml").read_text()
-    for override, key in (("sph.xsph=0.5", "sph.xsph"), ("bodies.0.shape.r_inner=1.0", "bodies.0.shape.r_inner"),
+    for override, key in (("sph.xsph=0.3", "sph.xsph"), ("bodies.0.shape.r_inner=1.0", "bodies.0.shape.r_inner"),
                           ("setup.spacing=0.2", "setup.spacing")):
         rc, lines = _main("run", "--resume", str(out), "--set", override, capsys=capsys)
         _one_error_line(rc, lines, key, "cannot change on --resume")
     assert (out / "scenario.toml").read_text() == before
     rc, lines = _main("run", str(RINGS), "--resume", str(out), capsys=capsys)
     _one_error_line(rc, lines, "cannot be given with --resume")
+
+
+def test_resume_takes_a_key_given_the_value_the_run_has(tmp_path, capsys) -> None:
+    """A batch script passes the same --set to every attempt: a key that keeps its value changes nothing."""
+    out = tmp_path / "run"
+    _small_run(out)
+    before = (out / "scenario.toml").read_text()
+    rc, lines = _main("run", "--resume", str(out), "--set", "sph.xsph=0.5", "--set", "setup.spacing=0.4",
+                      "--set", "simulation.end_time=1.5", capsys=capsys)
+    assert rc == 0, lines
+    after = (out / "scenario.toml").read_text()
+    assert [(a, b) for a, b in zip(before.splitlines(), after.splitlines(), strict=True) if a != b] == \
+        [("end_time = 1.0", "end_time = 1.5")]
 
 
 def test_resume_logs_the_allowed_changes_and_keeps_the_record(tmp_path) -> None:
