@@ -523,7 +523,7 @@ class Runner:
                 "written_with_output": self.next_output - 1 if with_output else None}
         write_checkpoint(self.run_dir / "checkpoint.h5", self.sim.checkpoint_arrays(), meta)
         self.checkpointed = (self.sim.t, self.sim.step_count)
-        self._last_ckpt_wall = time.time()
+        self._last_ckpt_wall = time.monotonic()
 
     def conservation_errors(self) -> dict[str, float]:
         row = self.sim.conserved()
@@ -555,7 +555,7 @@ class Runner:
         end = self.scenario.simulation.end_time
         max_steps = self.scenario.simulation.max_steps
         dt_floor = self.scenario.integrator.dt_collapse * end
-        wall0 = time.time()
+        wall0 = time.monotonic()
         steps0 = sim.step_count
         self._last_ckpt_wall = wall0
         reporter = _Progress(sim, end, enabled=progress)
@@ -570,7 +570,7 @@ class Runner:
                         reporter.update()
                         if float(s.dt_limits.min()) < dt_floor:
                             raise StateError(_collapse_message(s, dt_floor, end))
-                        if time.time() - self._last_ckpt_wall > self.checkpoint_wall:
+                        if time.monotonic() - self._last_ckpt_wall > self.checkpoint_wall:
                             self._checkpoint()
                         stop.check()   # Ctrl-C / SIGTERM: stop here, between two complete steps
 
@@ -593,7 +593,7 @@ class Runner:
             raise WriteError.of(exc, f"to {self.run_dir}", f"the run directory keeps its last checkpoint{kept} "
                                 f"and every file written before, each whole: free space, then "
                                 f"{self.continue_hint}") from exc
-        wall = time.time() - wall0
+        wall = time.monotonic() - wall0
         steps = sim.step_count - steps0
         return RunSummary(run_dir=self.run_dir, steps=sim.step_count, rejected=sim.rejected,
                           rhs_evaluations=sim.rhs_count, wall_s=wall, n_particles=sim.n, t_end=sim.t,
@@ -706,7 +706,7 @@ class _Progress:
     def __init__(self, sim, end: float, enabled: bool) -> None:
         self.sim, self.end, self.enabled = sim, end, enabled
         self.tty = sys.stderr.isatty()
-        self.wall0 = time.time()
+        self.wall0 = time.monotonic()
         self.step0 = sim.step_count
         self.t0 = sim.t
         self._last = 0.0
@@ -725,7 +725,7 @@ class _Progress:
 
     def _text(self) -> str:
         sim = self.sim
-        wall = time.time() - self.wall0
+        wall = time.monotonic() - self.wall0
         steps = sim.step_count - self.step0
         rate = sim.n * steps / wall if wall > 0 else 0.0
         frac = (sim.t - self.t0) / max(self.end - self.t0, 1e-300)
@@ -735,9 +735,9 @@ class _Progress:
                 f"wall {wall:.0f} s, ~{left:.0f} s left")
 
     def update(self) -> None:
-        if self._live is not None and time.time() - self._last > 0.25:
+        if self._live is not None and time.monotonic() - self._last > 0.25:
             self._live.update(self._text())
-            self._last = time.time()
+            self._last = time.monotonic()
 
     def output(self, index: int) -> None:
         if self.enabled and self._live is None:

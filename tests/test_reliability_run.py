@@ -414,3 +414,26 @@ def test_the_run_loads_its_scenario_once(tmp_path, capsys, monkeypatch) -> None:
     capsys.readouterr()
     assert rc == 0 and len(calls) == 1, calls
     assert os.path.isdir(tmp_path / "o" / "snapshots")
+
+
+# ------------------------------------------------------------------------- 7. the wall clock set back
+def test_a_clock_set_back_during_a_run_changes_no_duration(tmp_path, monkeypatch) -> None:
+    """A node's clock stepped back (NTP, a resumed VM) by an hour at every reading: the periodic checkpoint
+    still comes at its interval and the summary's wall time and rate stay positive (durations are measured
+    on the monotonic clock; before: no periodic checkpoint ever, and a negative wall time)."""
+    runner = Runner.fresh(RINGS, tmp_path / "run", SMALL)
+    runner.checkpoint_wall = 0.0   # a checkpoint at every step, as if each took longer than the interval
+    periodic = []
+    write = runner._checkpoint
+
+    def counted(with_output: bool = False) -> None:
+        periodic.append(not with_output)
+        write(with_output)
+
+    monkeypatch.setattr(runner, "_checkpoint", counted)
+    real = time.time
+    readings = iter(range(10**9))
+    monkeypatch.setattr(time, "time", lambda: real() - 3600.0 * next(readings))
+    summary = runner.run(progress=False)
+    assert summary.wall_s > 0 and summary.particle_steps_per_s > 0
+    assert sum(periodic) >= summary.session_steps - summary.outputs
