@@ -227,7 +227,7 @@ def _resume_damaged(finished_sweep, engine, capsys, tmp_path, which: int, mode: 
     out = tmp_path / "sweep"
     shutil.copytree(finished_sweep, out)
     (out / "outcomes.csv").unlink()
-    files = [out / "sweep.json"] + sorted(p for p in (out / "points").glob("*/*.json"))
+    files = [out / "sweep.json", out / "scenario.toml"] + sorted(p for p in (out / "points").glob("*/*.json"))
     target = files[which % len(files)]
     good = target.read_bytes()
     b = bytearray(good)
@@ -240,9 +240,9 @@ def _resume_damaged(finished_sweep, engine, capsys, tmp_path, which: int, mode: 
     capsys.readouterr()
     rc = main(["sweep", "--resume", str(out), "--scheduler", engine.cluster.scheduler_address, "--quiet"])
     err = capsys.readouterr().err
-    if target.name == "sweep.json" and rc == 2:
+    if target.name == "sweep.json" and rc == 2 or target.name == "scenario.toml":   # the copy: always refused
         lines = [ln for ln in err.splitlines() if ln.startswith("taisph: error")]
-        assert len(lines) == 1 and "sweep.json" in lines[0] and "Traceback" not in err, err
+        assert rc == 2 and len(lines) == 1 and target.name in lines[0] and "Traceback" not in err, err
         return "refused"
     assert rc == 0, (target, mode, err)
     assert _table(out) == _table(finished_sweep), (target, mode)
@@ -257,13 +257,40 @@ def test_a_damaged_sweep_file_is_recomputed_or_refused(finished_sweep, engine, c
         _resume_damaged(finished_sweep, engine, capsys, Path(tmp), which, mode, pos, mask)
 
 
+def test_a_sweep_goes_on_after_its_scenario_file_is_edited_or_moved(finished_sweep, engine, capsys, tmp_path):
+    """The points run on the sweep's copy of the scenario: an edited or moved original changes nothing of a
+    resume (before: every point failed, 'holds a run of another scenario', or the resume could not start)."""
+    original = finished_sweep.parent / "tiny.toml"
+    text = original.read_bytes()
+    sched = ["--scheduler", engine.cluster.scheduler_address, "--quiet"]
+    out = tmp_path / "sweep"
+    shutil.copytree(finished_sweep, out)
+    try:
+        original.write_bytes(text.replace(b"cs_min = 1572.0", b"cs_min = 1500.0"))
+        capsys.readouterr()
+        # the same command again, not --resume: one line, the sweep as it was
+        assert main(["sweep", str(original), "--vary", "impact.speed=1500,2000", "--set", "simulation.end_time=2.0",
+                     "--out", str(out), *sched]) == 2
+        err = capsys.readouterr().err
+        assert "changed since" in err and f"--resume {out}" in err
+        assert main(["sweep", "--resume", str(out), *sched]) == 0
+        with open(out / "outcomes.csv", newline="") as fh:
+            assert [r["state"] for r in csv.DictReader(fh)] == ["reused", "reused"]
+        assert _table(out) == _table(finished_sweep)
+        original.unlink()
+        assert main(["sweep", "--resume", str(out), *sched]) == 0
+        assert _table(out) == _table(finished_sweep)
+    finally:
+        original.write_bytes(text)
+
+
 @pytest.mark.parametrize("name", ["task.json", "outcome.json"])
 def test_a_digit_changed_in_a_cache_is_not_reused(finished_sweep, engine, capsys, tmp_path, name):
     """A cache that still parses but holds another number: measured again, the table unchanged."""
     path = sorted((finished_sweep / "points").glob(f"*/{name}"))[0]
     text = path.read_text()
     key = '"steps": ' if name == "task.json" else '"n_fragments": '
-    which = 1 + sorted(p for p in (finished_sweep / "points").glob("*/*.json")).index(path)
+    which = 2 + sorted(p for p in (finished_sweep / "points").glob("*/*.json")).index(path)   # after the sweep files
     assert _resume_damaged(finished_sweep, engine, capsys, tmp_path, which, "flip",
                            text.index(key) + len(key), 0x01) == "recovered"
 

@@ -99,8 +99,9 @@ def _progress(quiet: bool):
 def _sweep_inputs(args) -> tuple[dict, list]:
     """The sweep's meta (scenario, overrides, target, engine) and its points, validated."""
     from taisph.campaign.points import name_points, parse_vary, product_points, read_grid, validate_points
-    from taisph.campaign.sweep import points_from_meta, read_sweep_file
+    from taisph.campaign.sweep import points_from_meta, read_sweep_file, sweep_scenario
     from taisph.config import load_scenario
+    from taisph.io.digest import file_sha256
 
     if args.resume:
         for given, what in ((args.scenario, "a scenario file"), (args.vary, "--vary"), (args.grid, "--grid"),
@@ -110,7 +111,7 @@ def _sweep_inputs(args) -> tuple[dict, list]:
                                   "keeps its sweep.json)")
         meta = read_sweep_file(args.resume)
         points = points_from_meta(meta)
-        validate_points(meta["scenario"], points, meta["overrides"])
+        validate_points(sweep_scenario(args.resume, meta), points, meta["overrides"])
         return meta, points
     if not args.scenario:
         raise ConfigError(None, "SCENARIO", None, "taisph sweep: give a SCENARIO.toml or --resume DIR")
@@ -127,7 +128,8 @@ def _sweep_inputs(args) -> tuple[dict, list]:
     validate_points(args.scenario, points, args.overrides)
     _check_target(args.target, [p.scenario for p in points])
     out = Path(args.out) if args.out else Path("runs") / f"sweep_{base.simulation.name}"
-    meta = {"scenario": str(Path(args.scenario).resolve()), "overrides": list(args.overrides), "varied": keys,
+    meta = {"scenario": str(Path(args.scenario).resolve()), "scenario_sha256": file_sha256(args.scenario),
+            "overrides": list(args.overrides), "varied": keys,
             "target": args.target, "out": str(out),
             "points": [{"name": p.name, "values": p.values} for p in points],
             "workers": args.workers or 2, "threads_per_worker": args.threads_per_worker or 1,
@@ -150,8 +152,10 @@ def cmd_sweep(args) -> int:
         OUTCOME_COLUMNS,
         POINTS_DIR,
         SWEEP_FILE,
+        keep_scenario,
         read_sweep_file,
         run_points,
+        sweep_scenario,
         write_sweep_file,
     )
     from taisph.campaign.table import write_table
@@ -165,12 +169,20 @@ def cmd_sweep(args) -> int:
         if (old["scenario"], old["overrides"]) != (meta["scenario"], meta["overrides"]):
             raise RunDirError(f"{out}: holds a sweep of {old['scenario']} (overrides {old['overrides']}): "
                               f"taisph sweep --resume {out} continues it, or choose another --out")
+        if old.get("scenario_sha256", meta["scenario_sha256"]) != meta["scenario_sha256"]:
+            raise RunDirError(f"{out}: holds a sweep of {old['scenario']} as the file was when it started (it "
+                              f"changed since): taisph sweep --resume {out} continues that sweep, or choose "
+                              "another --out")
     with exclusive(out, what="sweep directory"):   # one process at a time (taisph.io.lock)
         engine = _engine(args, meta)          # started before anything is written: a bad scheduler leaves nothing
         try:
+            if not args.resume:   # the points run on the sweep's own copy of the scenario (campaign.sweep)
+                out.mkdir(parents=True, exist_ok=True)
+                keep_scenario(out, Path(args.scenario).read_bytes())
+            scenario = sweep_scenario(out, meta)
             write_sweep_file(out, meta | {"out": str(out)})
             print(f"taisph sweep: {len(points)} points in {out}/{POINTS_DIR}/", file=sys.stderr, flush=True)
-            rows = run_points(engine, meta["scenario"], points, out / POINTS_DIR, meta["overrides"], meta["target"],
+            rows = run_points(engine, scenario, points, out / POINTS_DIR, meta["overrides"], meta["target"],
                               progress=_progress(args.quiet))
         except SchedulerLost as exc:
             raise SchedulerLost(f"{exc}: the points finished so far and the others' checkpoints are kept; with a "

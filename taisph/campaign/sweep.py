@@ -7,6 +7,8 @@
 Layout of ``DIR``::
 
     sweep.json          the command's inputs (scenario path, base overrides, the points), for --resume
+    scenario.toml       the scenario file as it was when the sweep started (its SHA-256 in sweep.json): the
+                        points run on this copy, so --resume goes on after the original is edited or moved
     points/<name>/      one run directory per point (taisph.parallel.tasks.run_scenario), plus outcome.json
     outcomes.csv/.h5    the outcome table (taisph.campaign.table)
     plots/              taisph plot DIR
@@ -37,16 +39,19 @@ from taisph.analysis.outcome import target_outcome
 from taisph.campaign.points import Point
 from taisph.config import load_scenario
 from taisph.errors import RunDirError, TaisphError
+from taisph.io.atomic import atomic_path
+from taisph.io.digest import file_sha256
 from taisph.io.json_seal import read_sealed_cache, read_sealed_json, write_sealed_json
 from taisph.io.snapshots import list_snapshots, read_snapshot
 from taisph.parallel import Engine, run_scenario
 
 SWEEP_FILE = "sweep.json"
+SCENARIO_COPY = "scenario.toml"
 OUTCOME_FILE = "outcome.json"
 POINTS_DIR = "points"
 #: the keys of sweep.json a resume reads, and the engine's, which older sweeps may lack
 SWEEP_KEYS = ("scenario", "overrides", "varied", "target", "points")
-SWEEP_OPTIONAL = ("out", "workers", "threads_per_worker", "scheduler", "arch")
+SWEEP_OPTIONAL = ("out", "workers", "threads_per_worker", "scheduler", "arch", "scenario_sha256")
 #: the keys of a point's cached outcome (outcome.json)
 OUTCOME_KEYS = ("target", "t_end", "Q", "largest_mass_fraction", "largest_speed", "second_mass_fraction",
                 "second_speed", "damaged_mass_fraction", "n_fragments", "n_resolved", "target_particles")
@@ -212,11 +217,34 @@ def read_sweep_file(out: str | Path) -> dict:
     return meta
 
 
+def keep_scenario(out: Path, text: bytes) -> None:
+    """Write the sweep's copy of its scenario file (:data:`SCENARIO_COPY`): ``text``, the bytes whose SHA-256
+    sweep.json holds."""
+    with atomic_path(out / SCENARIO_COPY) as tmp:
+        Path(tmp).write_bytes(text)
+
+
+def sweep_scenario(out: str | Path, meta: dict) -> Path:
+    """The scenario file the points of the sweep in ``out`` run on: its copy (checked against the SHA-256 in
+    sweep.json), or for a sweep started before the copies (no hash in sweep.json) the original file."""
+    if "scenario_sha256" not in meta:
+        return Path(meta["scenario"])
+    copy = Path(out) / SCENARIO_COPY
+    if not copy.is_file():
+        raise RunDirError(f"{out}: its copy of the scenario ({SCENARIO_COPY}) is missing: the sweep cannot go on "
+                          f"without the scenario it started with")
+    if file_sha256(copy) != meta["scenario_sha256"]:
+        raise RunDirError(f"{copy} is damaged or was edited: it is not the scenario the sweep started with (its "
+                          f"SHA-256 is not the one in {SWEEP_FILE})")
+    return copy.resolve()   # as the original's path: a worker started elsewhere finds it
+
+
 def points_from_meta(meta: dict) -> list[Point]:
     """The points of a sweep file (as :func:`read_sweep_file` returns it)."""
     return [Point(dict(p["values"]), name=p["name"], origin=f"{SWEEP_FILE} point {p['name']}")
             for p in meta["points"]]
 
 
-__all__ = ["OUTCOME_COLUMNS", "Progress", "SWEEP_FILE", "impact_energy", "point_outcome", "points_from_meta",
-           "read_sweep_file", "run_point", "run_points", "write_sweep_file"]
+__all__ = ["OUTCOME_COLUMNS", "SCENARIO_COPY", "Progress", "SWEEP_FILE", "impact_energy", "keep_scenario",
+           "point_outcome", "points_from_meta", "read_sweep_file", "run_point", "run_points", "sweep_scenario",
+           "write_sweep_file"]
