@@ -276,6 +276,19 @@ def test_non_utf8_scenario_file(tmp_path, capsys) -> None:
     _one_error_line(rc, lines, str(path), "not UTF-8")
 
 
+@pytest.mark.parametrize("newline", ["\n", "\r\n"])
+def test_a_scenario_saved_as_utf8_with_bom_is_read(tmp_path, capsys, newline) -> None:
+    """Windows editors save "UTF-8 with BOM" (and CRLF): the same scenario (before: 'not valid TOML: Invalid
+    statement (at line 1, column 1)', a character the user cannot see)."""
+    path = tmp_path / "bom.toml"
+    path.write_bytes(b"\xef\xbb\xbf" + RINGS.read_text().replace("\n", newline).encode())
+    assert load_scenario(path) == load_scenario(RINGS)
+    bad = tmp_path / "bom_latin1.toml"
+    bad.write_bytes(b"\xef\xbb\xbf# caf\xe9\n" + RINGS.read_bytes())
+    with pytest.raises(ConfigError, match=r"b'\\xe9': not UTF-8 text \(byte 8, line 1\)"):
+        load_scenario(bad)
+
+
 def test_non_utf8_system_file(tmp_path) -> None:
     from taisph.nbody.system import load_system
 

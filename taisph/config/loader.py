@@ -5,6 +5,7 @@ Every error names the file, the key and the value, on one line (:class:`taisph.e
 
 from __future__ import annotations
 
+import codecs
 import difflib
 import math
 import sys
@@ -23,7 +24,8 @@ else:  # pragma: no cover
 
 
 def read_toml(path: str | Path) -> dict[str, Any]:
-    """A TOML file as a dict; a missing, unreadable, non-UTF-8 or malformed file is a :class:`ConfigError`."""
+    """A TOML file as a dict; a missing, unreadable, non-UTF-8 or malformed file is a :class:`ConfigError`.  A
+    leading UTF-8 byte-order mark (Notepad's "UTF-8 with BOM"), which TOML itself does not allow, is skipped."""
     path = Path(path)
     if path.is_dir():
         raise ConfigError(str(path), "(file)", str(path), "is a directory, not a TOML file")
@@ -33,12 +35,14 @@ def read_toml(path: str | Path) -> dict[str, Any]:
         raw = path.read_bytes()
     except OSError as exc:
         raise ConfigError(str(path), "(file)", str(path), f"cannot be read: {exc.strerror or exc}") from None
+    bom = len(codecs.BOM_UTF8) if raw.startswith(codecs.BOM_UTF8) else 0   # as Windows editors save UTF-8
     try:
-        text = raw.decode("utf-8")
+        text = raw[bom:].decode("utf-8")
     except UnicodeDecodeError as exc:
-        line = raw[: exc.start].count(b"\n") + 1
-        raise ConfigError(str(path), "(encoding)", raw[exc.start: exc.start + 1],
-                          f"not UTF-8 text (byte {exc.start}, line {line}); TOML files are UTF-8") from None
+        at = bom + exc.start
+        line = raw[:at].count(b"\n") + 1
+        raise ConfigError(str(path), "(encoding)", raw[at: at + 1],
+                          f"not UTF-8 text (byte {at}, line {line}); TOML files are UTF-8") from None
     try:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
