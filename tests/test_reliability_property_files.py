@@ -191,6 +191,48 @@ def test_grid_file_reads_or_fails_in_one_line(header, rows) -> None:
         assert points and all(set(p.values) == set(points[0].values) for p in points)
 
 
+NUMBERS = st.one_of(st.integers(-10**6, 10**6).map(str),
+                    st.floats(-1e6, 1e6, allow_nan=False).map(lambda x: f"{x:.6g}"))
+
+
+@settings(max_examples=100, **SETTINGS)
+@given(values=st.lists(st.lists(NUMBERS, min_size=2, max_size=2), min_size=1, max_size=5),
+       sep=st.sampled_from([",", ";", "\t"]), bom=st.booleans(), newline=st.sampled_from(["\n", "\r\n"]),
+       skipped=st.lists(st.sampled_from(["", "# a note", "  ", "#"]), max_size=6), at=st.data())
+def test_a_grid_as_a_spreadsheet_writes_it_gives_the_same_points(values, sep, bom, newline, skipped, at) -> None:
+    """Excel's "CSV UTF-8" starts with a byte-order mark and ends lines with CRLF; where the decimal mark is a
+    comma it separates with ';' (and a tab-separated export with tabs): the same points as a plain comma file,
+    and errors name the file's own line numbers with blank and comment lines anywhere."""
+    header = ["impact.speed", "impact.angle_deg"]
+    plain = [",".join(header)] + [",".join(r) for r in values]
+    lines = [sep.join(header)] + [sep.join(r) for r in values]
+    for extra in skipped:
+        lines.insert(at.draw(st.integers(0, len(lines))), extra)
+    bad = at.draw(st.integers(1, len(lines)))   # a row with one value too few, at this (0-based) position
+    with tempfile.TemporaryDirectory() as tmp:
+        ref, path = Path(tmp) / "plain.csv", Path(tmp) / "sheet.csv"
+        ref.write_text("\n".join(plain))
+        path.write_bytes((b"\xef\xbb\xbf" if bom else b"") + newline.join(lines).encode())
+        assert [p.values for p in read_grid(path)] == [p.values for p in read_grid(ref)]
+        if not any(sep in line for line in lines[:bad] if line.strip() and not line.lstrip().startswith("#")):
+            return   # the short row would come before the header
+        path.write_bytes(newline.join(lines[:bad] + ["1500"] + lines[bad:]).encode())
+        with pytest.raises(ConfigError) as exc:
+            read_grid(path)
+        assert exc.value.key == f"line {bad + 1}" and "1 values for 2 columns" in str(exc.value)
+
+
+def test_a_decimal_comma_in_a_semicolon_grid_is_named() -> None:
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "grid.csv"
+        path.write_text("impact.speed;impact.angle_deg\n1500;22,5\n")
+        with pytest.raises(ConfigError, match=r"impact.angle_deg \(line 2\) = '22,5': a decimal comma.*22\.5"):
+            read_grid(path)
+        path.write_text("impact.speed;impact.angle_deg,x\n1500;0\n")
+        with pytest.raises(ConfigError, match="mixes separators"):
+            read_grid(path)
+
+
 @pytest.mark.slow
 @settings(max_examples=600, **{**SETTINGS, "derandomize": False})
 @given(evolve=edited(EVOLVE_BASE), name=st.sampled_from(sorted(PRESETS)), data=st.data())

@@ -25,6 +25,9 @@ from taisph.errors import ConfigError
 
 MAX_NAME = 120
 _UNSAFE = re.compile(r"[^A-Za-z0-9.=+\-_]")
+#: the column separators a grid file's header may use (read_grid)
+GRID_SEPARATORS = (",", ";", "\t")
+_DECIMAL_COMMA = re.compile(r"^[+-]?\d+,\d+([eE][+-]?\d+)?$")
 
 
 @dataclass
@@ -90,34 +93,49 @@ def product_points(varied: dict[str, list[str]]) -> list[Point]:
 
 
 def read_grid(path: str | Path) -> list[Point]:
-    """One point per row of a CSV file whose header names scenario keys (``impact.speed,angle...``)."""
+    """One point per row of a CSV file whose header names scenario keys (``impact.speed,angle...``).
+
+    As spreadsheets write it: UTF-8 with or without a byte-order mark (Excel's "CSV UTF-8"), LF or CRLF, and
+    the separator the header uses, a comma, a semicolon (Excel where the decimal mark is a comma) or a tab.
+    Blank lines and lines starting with ``#`` are skipped; errors name the file's own line numbers.
+    """
     path = Path(path)
     if not path.is_file():
         raise ConfigError(str(path), "(file)", str(path), "no such grid file")
     try:
-        text = path.read_text(encoding="utf-8")
+        text = path.read_bytes().decode("utf-8-sig")
     except (OSError, UnicodeDecodeError) as exc:
         raise ConfigError(str(path), "(file)", str(path), f"cannot be read as UTF-8 text: {exc}") from None
-    rows = list(csv.reader(line for line in text.splitlines() if line.strip() and not line.lstrip().startswith("#")))
-    if not rows:
+    lines = [(n, line) for n, line in enumerate(text.splitlines(), start=1)
+             if line.strip() and not line.lstrip().startswith("#")]
+    if not lines:
         raise ConfigError(str(path), "(header)", "", "empty grid file: the first line names the keys")
-    header = [h.strip() for h in rows[0]]
+    found = [d for d in GRID_SEPARATORS if d in lines[0][1]]
+    if len(found) > 1:
+        raise ConfigError(str(path), f"line {lines[0][0]}", lines[0][1], "the header mixes separators "
+                          f"({' and '.join(map(repr, found))}): separate the keys with one of them")
+    sep = found[0] if found else ","
+    rows = [(n, next(csv.reader([line], delimiter=sep))) for n, line in lines]
+    header = [h.strip() for h in rows[0][1]]
     for h in header:
         if not h or not all(h.split(".")):
             raise ConfigError(str(path), "(header)", h, "a column must name a scenario key such as impact.speed")
     if len(set(header)) != len(header):
-        raise ConfigError(str(path), "(header)", ",".join(header), "a column is repeated")
+        raise ConfigError(str(path), "(header)", sep.join(header), "a column is repeated")
     if len(rows) < 2:
         raise ConfigError(str(path), "(rows)", "", "the grid file has a header and no rows")
     points = []
-    for n, row in enumerate(rows[1:], start=2):
+    for n, row in rows[1:]:
         if len(row) != len(header):
-            raise ConfigError(str(path), f"line {n}", ",".join(row),
+            raise ConfigError(str(path), f"line {n}", sep.join(row),
                               f"has {len(row)} values for {len(header)} columns")
         values = {k: v.strip() for k, v in zip(header, row, strict=True)}
         for k, v in values.items():
             if v == "":
                 raise ConfigError(str(path), f"{k} (line {n})", v, "empty value")
+            if sep != "," and _DECIMAL_COMMA.match(v):
+                raise ConfigError(str(path), f"{k} (line {n})", v, "a decimal comma: write the number with a "
+                                  f"point ({v.replace(',', '.')})")
         points.append(Point(values, origin=f"{path} line {n}"))
     return points
 
