@@ -271,3 +271,24 @@ def test_porous_material_on_a_tabulated_matrix_eos(tmp_path, rng):
     # measured: 4e-6 of the largest pressure, 9e-5 in c (161 x 81 nodes); bounds 10x that
     np.testing.assert_allclose(p_t, p_a, rtol=0, atol=4e-5 * np.abs(p_a).max())
     np.testing.assert_allclose(c_t, c_a, rtol=1e-3)
+
+
+def test_a_portable_copy_of_a_scenario_means_the_same_elsewhere(tmp_path):
+    """A sweep keeps its scenario as config.loader.portable_scenario_text writes it: stored in another folder,
+    its relative table path still names the same table (a verbatim copy would look for DIR/tables/gas.h5)."""
+    from taisph.config.loader import portable_scenario_text
+
+    (tmp_path / "tables").mkdir()
+    tabulate_material(load_material("ideal_gas"), np.linspace(0.1, 2, 4), np.linspace(0.1, 5, 4),
+                      tmp_path / "tables" / "gas.h5")
+    f = tmp_path / "s.toml"
+    f.write_text(_sod_text(True))
+    text = portable_scenario_text(f)
+    assert text == portable_scenario_text(f)   # the same bytes, the same SHA-256, every time
+    (tmp_path / "elsewhere").mkdir()
+    copy = tmp_path / "elsewhere" / "scenario.toml"
+    copy.write_text(text)
+    assert load_scenario(copy) == load_scenario(f)
+    verbatim = tmp_path / "elsewhere" / "verbatim.toml"
+    verbatim.write_text(f.read_text())
+    assert load_scenario(verbatim) != load_scenario(f)

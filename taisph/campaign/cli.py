@@ -17,6 +17,7 @@ and resumes the half-run ones from their checkpoints.
 from __future__ import annotations
 
 import argparse
+import hashlib
 import sys
 from pathlib import Path
 
@@ -101,7 +102,6 @@ def _sweep_inputs(args) -> tuple[dict, list]:
     from taisph.campaign.points import name_points, parse_vary, product_points, read_grid, validate_points
     from taisph.campaign.sweep import points_from_meta, read_sweep_file, sweep_scenario
     from taisph.config import load_scenario
-    from taisph.io.digest import file_sha256
 
     if args.resume:
         for given, what in ((args.scenario, "a scenario file"), (args.vary, "--vary"), (args.grid, "--grid"),
@@ -128,8 +128,7 @@ def _sweep_inputs(args) -> tuple[dict, list]:
     validate_points(args.scenario, points, args.overrides)
     _check_target(args.target, [p.scenario for p in points])
     out = Path(args.out) if args.out else Path("runs") / f"sweep_{base.simulation.name}"
-    meta = {"scenario": str(Path(args.scenario).resolve()), "scenario_sha256": file_sha256(args.scenario),
-            "overrides": list(args.overrides), "varied": keys,
+    meta = {"scenario": str(Path(args.scenario).resolve()), "overrides": list(args.overrides), "varied": keys,
             "target": args.target, "out": str(out),
             "points": [{"name": p.name, "values": p.values} for p in points],
             "workers": args.workers or 2, "threads_per_worker": args.threads_per_worker or 1,
@@ -159,11 +158,15 @@ def cmd_sweep(args) -> int:
         write_sweep_file,
     )
     from taisph.campaign.table import write_table
+    from taisph.config.loader import portable_scenario_text
     from taisph.io.lock import exclusive
 
     _check_engine_args(args)
     meta, points = _sweep_inputs(args)
     out = Path(args.resume) if args.resume else Path(meta["out"])
+    if not args.resume:   # the points run on the sweep's own copy of the scenario (campaign.sweep)
+        text = portable_scenario_text(meta["scenario"]).encode()
+        meta["scenario_sha256"] = hashlib.sha256(text).hexdigest()
     if not args.resume and (out / SWEEP_FILE).is_file():
         old = read_sweep_file(out)
         if (old["scenario"], old["overrides"]) != (meta["scenario"], meta["overrides"]):
@@ -176,9 +179,9 @@ def cmd_sweep(args) -> int:
     with exclusive(out, what="sweep directory"):   # one process at a time (taisph.io.lock)
         engine = _engine(args, meta)          # started before anything is written: a bad scheduler leaves nothing
         try:
-            if not args.resume:   # the points run on the sweep's own copy of the scenario (campaign.sweep)
+            if not args.resume:
                 out.mkdir(parents=True, exist_ok=True)
-                keep_scenario(out, Path(args.scenario).read_bytes())
+                keep_scenario(out, text)
             scenario = sweep_scenario(out, meta)
             write_sweep_file(out, meta | {"out": str(out)})
             print(f"taisph sweep: {len(points)} points in {out}/{POINTS_DIR}/", file=sys.stderr, flush=True)

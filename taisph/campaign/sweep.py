@@ -7,8 +7,9 @@
 Layout of ``DIR``::
 
     sweep.json          the command's inputs (scenario path, base overrides, the points), for --resume
-    scenario.toml       the scenario file as it was when the sweep started (its SHA-256 in sweep.json): the
-                        points run on this copy, so --resume goes on after the original is edited or moved
+    scenario.toml       the scenario file as it was when the sweep started, its tables' paths made absolute
+                        (config.loader.portable_scenario_text; its SHA-256 in sweep.json): the points run on
+                        this copy, so --resume goes on after the original is edited or moved
     points/<name>/      one run directory per point (taisph.parallel.tasks.run_scenario), plus outcome.json
     outcomes.csv/.h5    the outcome table (taisph.campaign.table)
     plots/              taisph plot DIR

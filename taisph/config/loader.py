@@ -190,6 +190,17 @@ def _absolute_table_paths(data: dict, path: Path) -> None:
             entry["eos_table"] = str((path.parent / Path(entry["eos_table"]).expanduser()).resolve())
 
 
+def portable_scenario_text(path: str | Path) -> str:
+    """The scenario file ``path`` as TOML text that means the same wherever it is stored: its tables' paths
+    (``materials.<name>.eos_table``, relative to the file) made absolute, nothing else resolved or filled in
+    (comments dropped).  A sweep keeps its scenario this way (:mod:`taisph.campaign.sweep`)."""
+    import tomli_w
+
+    data = read_toml(path)
+    _absolute_table_paths(data, Path(path))
+    return tomli_w.dumps(data)
+
+
 def scenario_to_toml(scenario: Scenario) -> str:
     """The resolved scenario (all defaults filled in) as TOML text."""
     import tomli_w
