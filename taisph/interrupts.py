@@ -19,7 +19,10 @@ ignoring it).
 from __future__ import annotations
 
 import signal
+import sys
 import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
 
 
 class StartupInterrupts:
@@ -63,3 +66,52 @@ class StartupInterrupts:
 
 
 startup = StartupInterrupts()
+
+
+@contextmanager
+def terminate_as_interrupt() -> Iterator[None]:
+    """SIGTERM (a batch scheduler's time limit, ``kill``) raises KeyboardInterrupt in the block, as Ctrl-C does,
+    so a command stops with its one line on how to go on (main thread only; elsewhere nothing changes).
+
+    A KeyboardInterrupt raised while a C library runs a Python callback (REBOUND's collision resolver) is
+    dropped by ctypes as "unraisable": it is passed on as SIGINT, which REBOUND's own handler (installed
+    while it integrates) turns into a clean stop of the integration.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handler(signum, frame):
+        raise KeyboardInterrupt(signal.Signals(signum).name)
+
+    def unraisable(info):
+        if isinstance(info.exc_value, KeyboardInterrupt):
+            signal.raise_signal(signal.SIGINT)
+        else:
+            old_hook(info)
+
+    old, old_hook = signal.signal(signal.SIGTERM, handler), sys.unraisablehook
+    sys.unraisablehook = unraisable
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, old)
+        sys.unraisablehook = old_hook
+
+
+@contextmanager
+def sigint_handler_kept() -> Iterator[None]:
+    """Give SIGINT its Python handler back after the block.  REBOUND's ``integrate`` installs a C handler of
+    its own (a Ctrl-C during the integration stops it: ``KeyboardInterrupt``) and leaves it installed, so
+    every Ctrl-C after the first integration and outside the next one was lost: ``taisph evolve`` waiting
+    for its SPH collisions could not be stopped (tests/test_interrupts_loop.py).  Main thread only."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    handler = signal.getsignal(signal.SIGINT)
+    try:
+        yield
+    finally:
+        if handler is not None:
+            signal.signal(signal.SIGINT, handler)
+

@@ -46,9 +46,7 @@ from __future__ import annotations
 import functools
 import json
 import math
-import signal
 import sys
-import threading
 import time
 import warnings
 from collections.abc import Callable, Iterator, Sequence
@@ -65,6 +63,7 @@ from taisph.config import Scenario, load_scenario
 from taisph.config.loader import read_toml, validate_scenario
 from taisph.config.pipeline import PipelineConfig
 from taisph.errors import ConfigError, RunDirError
+from taisph.interrupts import terminate_as_interrupt
 from taisph.io.atomic import atomic_directory, atomic_path, is_temp_file, recover_directory
 from taisph.io.conserved import ConservedLog
 from taisph.io.digest import file_sha256
@@ -119,39 +118,20 @@ def _stopped_in(stage: str, run_dir: Path) -> Iterator[None]:
 
 
 def _sigterm_stops(func):
-    """Run ``func`` with SIGTERM (a batch scheduler's time limit) raising KeyboardInterrupt as Ctrl-C does,
-    so that every stage stops with its one line (main thread only; the SPH run's own deferred handler,
-    :class:`taisph.run.Runner`, takes over during its loop and restores this one)."""
+    """Run ``func`` with SIGTERM (a batch scheduler's time limit) raising KeyboardInterrupt as Ctrl-C does
+    (:func:`taisph.interrupts.terminate_as_interrupt`), so that every stage stops with its one line; the SPH
+    run's own deferred handler (:class:`taisph.run.Runner`) takes over during its loop and restores this one."""
 
     @functools.wraps(func)
     def wrapper(*args, **kwargs):
-        if threading.current_thread() is not threading.main_thread():
-            return func(*args, **kwargs)
-
-        def handler(signum, frame):
-            raise KeyboardInterrupt(signal.Signals(signum).name)
-
-        def unraisable(info):
-            # raised while a C library ran a Python callback (REBOUND's collision resolver), the
-            # KeyboardInterrupt is dropped by ctypes: pass the stop on as SIGINT, which REBOUND's own
-            # handler (installed while it integrates) turns into a clean stop of the integration
-            if isinstance(info.exc_value, KeyboardInterrupt):
-                signal.raise_signal(signal.SIGINT)
-            else:
-                old_hook(info)
-
-        old, old_hook = signal.signal(signal.SIGTERM, handler), sys.unraisablehook
-        sys.unraisablehook = unraisable
-        try:
-            return func(*args, **kwargs)
-        except PipelineStopped:
-            raise
-        except KeyboardInterrupt:   # between two stages: nothing is half-written
-            raise PipelineStopped("stopped outside the stages (nothing was being written): run the same command "
-                                  "again to reuse the finished stages and run the others") from None
-        finally:
-            signal.signal(signal.SIGTERM, old)
-            sys.unraisablehook = old_hook
+        with terminate_as_interrupt():
+            try:
+                return func(*args, **kwargs)
+            except PipelineStopped:
+                raise
+            except KeyboardInterrupt:   # between two stages: nothing is half-written
+                raise PipelineStopped("stopped outside the stages (nothing was being written): run the same "
+                                      "command again to reuse the finished stages and run the others") from None
 
     return wrapper
 

@@ -22,6 +22,7 @@ import sys
 from pathlib import Path
 
 from taisph.errors import ConfigError, RunDirError, SchedulerLost, WriteError
+from taisph.interrupts import startup, terminate_as_interrupt
 
 # numpy, h5py, pydantic, dask and taichi come in with taisph.campaign.sweep: imported inside the commands,
 # as taisph/cli.py does, so that ``taisph --help`` and the other commands do not pay for them.
@@ -136,6 +137,12 @@ def _sweep_inputs(args) -> tuple[dict, list]:
     return meta, points
 
 
+def _stopped(line: str) -> int:
+    """A campaign stopped by Ctrl-C or SIGTERM: its one line, exit status 130."""
+    print(f"taisph: {line}", file=sys.stderr, flush=True)
+    return 130
+
+
 def _check_target(target: str | None, scenarios) -> None:
     """``--target`` must name a body of every scenario it will be measured on (refused before any run)."""
     if target is None:
@@ -161,6 +168,7 @@ def cmd_sweep(args) -> int:
     from taisph.config.loader import portable_scenario_text
     from taisph.io.lock import exclusive
 
+    startup.release()   # start-up is done: Ctrl-C stops the command from here on (taisph.interrupts)
     _check_engine_args(args)
     meta, points = _sweep_inputs(args)
     out = Path(args.resume) if args.resume else Path(meta["out"])
@@ -176,28 +184,33 @@ def cmd_sweep(args) -> int:
             raise RunDirError(f"{out}: holds a sweep of {old['scenario']} as the file was when it started (it "
                               f"changed since): taisph sweep --resume {out} continues that sweep, or choose "
                               "another --out")
-    with exclusive(out, what="sweep directory"):   # one process at a time (taisph.io.lock)
-        engine = _engine(args, meta)          # started before anything is written: a bad scheduler leaves nothing
-        try:
-            if not args.resume:
-                out.mkdir(parents=True, exist_ok=True)
-                keep_scenario(out, text)
-            scenario = sweep_scenario(out, meta)
-            write_sweep_file(out, meta | {"out": str(out)})
-            print(f"taisph sweep: {len(points)} points in {out}/{POINTS_DIR}/", file=sys.stderr, flush=True)
-            rows = run_points(engine, scenario, points, out / POINTS_DIR, meta["overrides"], meta["target"],
-                              progress=_progress(args.quiet))
-        except SchedulerLost as exc:
-            raise SchedulerLost(f"{exc}: the points finished so far and the others' checkpoints are kept; with a "
-                                f"scheduler again, continue with 'taisph sweep --resume {out}' (--scheduler "
-                                "ADDRESS for another one)") from None
-        finally:
-            engine.close()
-        try:
-            csv_path, h5_path = write_table(out, rows, meta["varied"], OUTCOME_COLUMNS)
-        except OSError as exc:   # a full disk: the points' run directories and outcomes are kept, each whole
-            raise WriteError.of(exc, out, "every finished point is kept: free space, then continue with "
-                                f"'taisph sweep --resume {out}'") from exc
+    try:
+        with terminate_as_interrupt(), exclusive(out, what="sweep directory"):   # one process at a time
+            engine = _engine(args, meta)          # started before anything is written: a bad scheduler leaves nothing
+            try:
+                if not args.resume:
+                    out.mkdir(parents=True, exist_ok=True)
+                    keep_scenario(out, text)
+                scenario = sweep_scenario(out, meta)
+                write_sweep_file(out, meta | {"out": str(out)})
+                print(f"taisph sweep: {len(points)} points in {out}/{POINTS_DIR}/", file=sys.stderr, flush=True)
+                rows = run_points(engine, scenario, points, out / POINTS_DIR, meta["overrides"], meta["target"],
+                                  progress=_progress(args.quiet))
+            except SchedulerLost as exc:
+                raise SchedulerLost(f"{exc}: the points finished so far and the others' checkpoints are kept; with a "
+                                    f"scheduler again, continue with 'taisph sweep --resume {out}' (--scheduler "
+                                    "ADDRESS for another one)") from None
+            finally:
+                engine.close()
+            try:
+                csv_path, h5_path = write_table(out, rows, meta["varied"], OUTCOME_COLUMNS)
+            except OSError as exc:   # a full disk: the points' run directories and outcomes are kept, each whole
+                raise WriteError.of(exc, out, "every finished point is kept: free space, then continue with "
+                                    f"'taisph sweep --resume {out}'") from exc
+    except KeyboardInterrupt:   # Ctrl-C or SIGTERM: the engine is closed, every point's files are whole
+        then = f"continue with 'taisph sweep --resume {out}'" if (out / SWEEP_FILE).is_file() else \
+            "run the same command again"
+        return _stopped(f"stopped: the points finished so far and the others' checkpoints are kept; {then}")
     keys = meta["varied"]
     print("  ".join(keys + ["Q [J/kg]", "M_lr/M_t", "M_2/M_t", "D=1", "frags", "dE/E", "wall [s]", "N", "state"]))
     for r in rows:
@@ -236,6 +249,7 @@ def cmd_qstar(args) -> int:
     from taisph.config import load_scenario
     from taisph.io.lock import exclusive
 
+    startup.release()   # start-up is done: Ctrl-C stops the command from here on (taisph.interrupts)
     _check_engine_args(args)
     if args.from_sweep:
         table = Path(args.from_sweep) / "outcomes.csv"
@@ -258,15 +272,19 @@ def cmd_qstar(args) -> int:
     base = load_scenario(args.scenario, args.overrides)
     _check_target(args.target, [base])
     out = Path(args.out) if args.out else Path("runs") / f"qstar_{base.simulation.name}"
-    with exclusive(out, what="Q* directory"):   # one process at a time (taisph.io.lock)
-        engine = _engine(args)
-        try:
-            per_round = args.per_round or max(engine.n_workers, 1)
-            result = measure_qstar(engine, args.scenario, out, args.vary_projectile, lo, hi, args.overrides,
-                                   args.target, progress=_progress(args.quiet), per_round=per_round,
-                                   rel_width=args.rel_width, max_rounds=args.max_rounds)
-        finally:
-            engine.close()
+    try:
+        with terminate_as_interrupt(), exclusive(out, what="Q* directory"):   # one process at a time
+            engine = _engine(args)
+            try:
+                per_round = args.per_round or max(engine.n_workers, 1)
+                result = measure_qstar(engine, args.scenario, out, args.vary_projectile, lo, hi, args.overrides,
+                                       args.target, progress=_progress(args.quiet), per_round=per_round,
+                                       rel_width=args.rel_width, max_rounds=args.max_rounds)
+            finally:
+                engine.close()
+    except KeyboardInterrupt:   # Ctrl-C or SIGTERM: the engine is closed, every point's files are whole
+        return _stopped("stopped: the points finished so far and the others' checkpoints are kept; the same "
+                        "command again reuses them and goes on")
     print(qstar_text(result))
     print(f"result: {out / 'qstar.json'}; table: {out / 'outcomes.csv'}")
     return 0

@@ -17,6 +17,7 @@ from __future__ import annotations
 import argparse
 import functools
 import os
+import sys
 import time
 from pathlib import Path
 
@@ -24,6 +25,7 @@ from rich.table import Table
 
 from taisph.errors import ConfigError, RunDirError, SchedulerLost, WriteError
 from taisph.evolve.system import OUTCOME_MODELS, SPH_ISOLATIONS, load_evolve_system
+from taisph.interrupts import startup, terminate_as_interrupt
 from taisph.io.atomic import atomic_write_text
 from taisph.io.digest import file_sha256
 from taisph.io.json_seal import read_sealed_json, write_sealed_json
@@ -138,6 +140,7 @@ def cmd_evolve(args) -> int:
     from taisph.evolve.report import ensemble_report, plot_all, write_report
     from taisph.io.lock import exclusive
 
+    startup.release()   # start-up is done: Ctrl-C stops the command from here on (taisph.interrupts)
     _check_args(args)
     if args.resume:
         out = Path(args.resume)
@@ -170,61 +173,68 @@ def cmd_evolve(args) -> int:
             args.workers, args.threads_per_worker, realisations if "sph" in meta["models"] else 0,
             args.scheduler is not None)
         resume = False
-    with exclusive(out, what="evolve run directory"):   # one process at a time (taisph.io.lock)
-        console = Console(stderr=True, soft_wrap=True)   # one line per note, never wrapped
-        t0 = time.perf_counter()
-        engine, sph_task = None, None
-        if "sph" in meta["models"] or args.scheduler:  # started first: a bad scheduler leaves no run directory
-            import taisph.parallel as parallel
-            from taisph.evolve.sph_task import collision_task, resolve_sph_in_process, resolve_sph_in_worker
+    try:
+        with terminate_as_interrupt(), exclusive(out, what="evolve run directory"):   # one process at a time
+            console = Console(stderr=True, soft_wrap=True)   # one line per note, never wrapped
+            t0 = time.perf_counter()
+            engine, sph_task = None, None
+            if "sph" in meta["models"] or args.scheduler:  # started first: a bad scheduler leaves no run directory
+                import taisph.parallel as parallel
+                from taisph.evolve.sph_task import collision_task, resolve_sph_in_process, resolve_sph_in_worker
 
-            # --resume takes the engine options of this command line where given, else the run's
-            isolation = args.sph_isolation or meta.get("sph_isolation", "worker")
-            task = resolve_sph_in_worker if isolation == "worker" else resolve_sph_in_process
-            sph_task = functools.partial(collision_task, task, arch=args.arch or meta["arch"],
-                                         threads=args.threads_per_worker or meta["threads_per_worker"])
-            engine = parallel.Engine(workers=args.workers or meta["workers"],
-                                     threads_per_worker=args.threads_per_worker or meta["threads_per_worker"],
-                                     scheduler=args.scheduler or meta["scheduler"], arch=args.arch or meta["arch"])
-            engine.start()
-        try:
-            if not resume:
-                out.mkdir(parents=True, exist_ok=True)
-                atomic_write_text(out / "system.toml", es.raw_text)
-                meta["system_sha256"] = file_sha256(out / "system.toml")
-                write_sealed_json(out / "evolve.json", meta, indent=1)
-            runs = make_systems(es, out, meta["models"], meta["realisations"], meta["settings"], resume)
-            printed: dict[str, int] = {}
-            _print_notes(console, runs, printed)
-            dashboard = engine.dashboard_link if engine is not None else None
-            if engine is not None:
-                for note in engine.notes:
-                    console.print(note, markup=False)   # the note names an extra: taisph[dashboard]
-                if dashboard:
-                    console.print(f"Dask dashboard: {dashboard}")
-            if args.quiet:
-                drive(runs, engine, sph_task, Path(meta["collisions_dir"]))
-            else:
-                with Live(_progress_table(runs, meta["years"], dashboard, t0), console=console,
-                          refresh_per_second=2) as live:
-                    drive(runs, engine, sph_task, Path(meta["collisions_dir"]),
-                          progress=lambda rs: live.update(_progress_table(rs, meta["years"], dashboard, t0)))
-            hz = tuple(es.system.hz)
-            report = ensemble_report(runs, hz, {k: meta[k] for k in ("system", "outcome", "models", "realisations",
-                                                                    "years")} | {"wall_s": time.perf_counter() - t0})
-            write_report(out, report)
-            files = plot_all(runs, report, out)
-        except SchedulerLost as exc:   # only with an engine (the sph outcome, or --scheduler)
-            raise SchedulerLost(f"{exc}: every system's snapshots and every SPH collision's checkpoint are kept; "
-                                f"with a scheduler again, continue with 'taisph evolve --resume {out}' (--scheduler "
-                                "ADDRESS for another one)") from None
-        except OSError as exc:   # a full disk or a quota: each snapshot, ledger and report is written whole or not
-            again = f"continue with 'taisph evolve --resume {out}'" if (out / "evolve.json").is_file() else \
-                "run the same command again"
-            raise WriteError.of(exc, out, f"every file written before is whole: free space, then {again}") from exc
-        finally:
-            if engine is not None:
-                engine.close()
+                # --resume takes the engine options of this command line where given, else the run's
+                isolation = args.sph_isolation or meta.get("sph_isolation", "worker")
+                task = resolve_sph_in_worker if isolation == "worker" else resolve_sph_in_process
+                sph_task = functools.partial(collision_task, task, arch=args.arch or meta["arch"],
+                                             threads=args.threads_per_worker or meta["threads_per_worker"])
+                engine = parallel.Engine(workers=args.workers or meta["workers"],
+                                         threads_per_worker=args.threads_per_worker or meta["threads_per_worker"],
+                                         scheduler=args.scheduler or meta["scheduler"], arch=args.arch or meta["arch"])
+                engine.start()
+            try:
+                if not resume:
+                    out.mkdir(parents=True, exist_ok=True)
+                    atomic_write_text(out / "system.toml", es.raw_text)
+                    meta["system_sha256"] = file_sha256(out / "system.toml")
+                    write_sealed_json(out / "evolve.json", meta, indent=1)
+                runs = make_systems(es, out, meta["models"], meta["realisations"], meta["settings"], resume)
+                printed: dict[str, int] = {}
+                _print_notes(console, runs, printed)
+                dashboard = engine.dashboard_link if engine is not None else None
+                if engine is not None:
+                    for note in engine.notes:
+                        console.print(note, markup=False)   # the note names an extra: taisph[dashboard]
+                    if dashboard:
+                        console.print(f"Dask dashboard: {dashboard}")
+                if args.quiet:
+                    drive(runs, engine, sph_task, Path(meta["collisions_dir"]))
+                else:
+                    with Live(_progress_table(runs, meta["years"], dashboard, t0), console=console,
+                              refresh_per_second=2) as live:
+                        drive(runs, engine, sph_task, Path(meta["collisions_dir"]),
+                              progress=lambda rs: live.update(_progress_table(rs, meta["years"], dashboard, t0)))
+                hz = tuple(es.system.hz)
+                keys = ("system", "outcome", "models", "realisations", "years")
+                report = ensemble_report(runs, hz, {k: meta[k] for k in keys} | {"wall_s": time.perf_counter() - t0})
+                write_report(out, report)
+                files = plot_all(runs, report, out)
+            except SchedulerLost as exc:   # only with an engine (the sph outcome, or --scheduler)
+                raise SchedulerLost(f"{exc}: every system's snapshots and every SPH collision's checkpoint are "
+                                    f"kept; with a scheduler again, continue with 'taisph evolve --resume {out}' "
+                                    "(--scheduler ADDRESS for another one)") from None
+            except OSError as exc:   # a full disk or a quota: each snapshot, ledger and report is written whole or not
+                again = f"continue with 'taisph evolve --resume {out}'" if (out / "evolve.json").is_file() else \
+                    "run the same command again"
+                raise WriteError.of(exc, out, f"every file written before is whole: free space, then {again}") from exc
+            finally:
+                if engine is not None:
+                    engine.close()
+    except KeyboardInterrupt:   # Ctrl-C or SIGTERM: the engine is closed, every snapshot and checkpoint whole
+        then = f"continue with 'taisph evolve --resume {out}'" if (out / "evolve.json").is_file() else \
+            "run the same command again"
+        print(f"taisph: stopped: every system's snapshots and every SPH collision's checkpoint are kept; {then}",
+              file=sys.stderr, flush=True)
+        return 130
     _print_notes(console, runs, printed)
     print(open(out / "report.txt").read())
     print(f"run directory: {out}")

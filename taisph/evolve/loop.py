@@ -60,6 +60,7 @@ from taisph.errors import RunDirError
 from taisph.evolve.collision import add_particle, colliding_pair, measure, replace_pair
 from taisph.evolve.outcomes import merge_outcome, resolve_local
 from taisph.evolve.system import EvolveSystem
+from taisph.interrupts import sigint_handler_kept
 from taisph.io.atomic import atomic_path, atomic_write_text
 from taisph.io.digest import file_sha256
 from taisph.io.json_seal import json_digest, read_sealed_json, write_sealed_json
@@ -312,7 +313,8 @@ class SystemRun:
         t_target = min(self.next_k * self.settings["snapshot_every_yr"], years)
         t0 = time.perf_counter()
         try:
-            self.sim.integrate(t_target * YR, exact_finish_time=EXACT_FINISH[self.settings["integrator"]])
+            with sigint_handler_kept():   # REBOUND leaves its own SIGINT handler behind (taisph.interrupts)
+                self.sim.integrate(t_target * YR, exact_finish_time=EXACT_FINISH[self.settings["integrator"]])
         except rebound.Collision:
             self.wall_s += time.perf_counter() - t0
             self._collision(submit)

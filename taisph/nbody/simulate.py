@@ -44,6 +44,7 @@ import numpy as np
 import rebound
 from scipy.spatial import cKDTree
 
+from taisph.interrupts import sigint_handler_kept
 from taisph.io.atomic import atomic_path
 from taisph.nbody.handoff import BodyState, NBodySetup
 from taisph.nbody.records import NBodyResult, RunRecord
@@ -296,7 +297,8 @@ def integrate(
     save()
     exact = 1 if integrator == "ias15" else 0
     for t in np.linspace(0.0, t_end, n_samples + 1)[1:]:
-        sim.integrate(t, exact_finish_time=exact)
+        with sigint_handler_kept():   # REBOUND leaves its own SIGINT handler behind (taisph.interrupts)
+            sim.integrate(t, exact_finish_time=exact)
         _remove_escapers(sim, book, r_max_au, r_hyp)
         if book.exempt:
             book.exempt &= _overlapping_pairs(sim)

@@ -28,6 +28,12 @@ Faults.  ``retries`` counts two kinds of failure of a task:
 A task that writes a run directory with checkpoints (:func:`taisph.parallel.tasks.run_scenario`)
 continues from its last checkpoint when it is run again, so a retry costs at most one output interval.
 
+Ctrl-C.  A terminal sends SIGINT to the whole process group, the embedded cluster's worker processes too,
+which died of it with a page of tracebacks while the command waited for their tasks forever.  Those workers
+ignore SIGINT (:class:`IgnoreInterrupt`, and SIGINT ignored while the cluster starts them, which they
+inherit): only the command stops, closes the cluster and says how to resume.  Workers of an external
+scheduler are the user's own processes and keep their Ctrl-C.
+
 Errors.  A scheduler address that does not answer within ``connect_timeout`` seconds raises
 :class:`SchedulerError` (a :class:`taisph.errors.ConfigError`: one line, exit 2 in the CLI).
 """
@@ -35,11 +41,14 @@ Errors.  A scheduler address that does not answer within ``connect_timeout`` sec
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import functools
 import importlib.util
 import logging
 import os
-from collections.abc import Callable, Iterable
+import signal
+import threading
+from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import CancelledError
 
 import dask
@@ -72,6 +81,30 @@ class TaichiRuntime(WorkerPlugin):
         # tasks in the thread of its (one-thread) default executor: initialise there, not in the event loop.
         init = functools.partial(runtime.init, arch=self.arch, precision=self.precision, threads=self.threads)
         await asyncio.wrap_future(worker.executors["default"].submit(init))
+
+
+class IgnoreInterrupt(WorkerPlugin):
+    """The embedded cluster's workers ignore SIGINT, also a worker its nanny restarts (module doc, Ctrl-C)."""
+
+    name = "taisph-ignore-sigint"
+
+    async def setup(self, worker) -> None:
+        if threading.current_thread() is threading.main_thread():   # the worker's event loop: its main thread
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+@contextlib.contextmanager
+def _sigint_ignored() -> Iterator[None]:
+    """SIGINT ignored in this process while the block starts child processes, which inherit it; a Ctrl-C in
+    those seconds is lost (the next one stops the command)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, old)
 
 
 def _check_positive_int(value, key: str) -> int:
@@ -134,13 +167,14 @@ class Engine:
         serve = self.dashboard and importlib.util.find_spec("bokeh") is not None
         if self.dashboard and not serve:
             self.notes.append('no Dask dashboard: it needs bokeh (pip install "taisph[dashboard]")')
-        with dask.config.set({"distributed.scheduler.allowed-failures": self.retries}):
+        with dask.config.set({"distributed.scheduler.allowed-failures": self.retries}), _sigint_ignored():
             self.cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1, processes=True,
                                         host=self.host, silence_logs=logging.ERROR,
                                         # without the dashboard the scheduler's HTTP server (health, metrics)
                                         # still starts: on a free port of the same host, not on *:8787
                                         dashboard_address=self.dashboard_address if serve else f"{self.host}:0")
             self.client = Client(self.cluster)
+            self.client.register_plugin(IgnoreInterrupt(), name=IgnoreInterrupt.name)
 
     def _connect(self, address: str) -> None:
         if not isinstance(address, str) or not address.strip():
