@@ -114,4 +114,3 @@ def sigint_handler_kept() -> Iterator[None]:
     finally:
         if handler is not None:
             signal.signal(signal.SIGINT, handler)
-

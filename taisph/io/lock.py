@@ -58,7 +58,7 @@ LOCK_NAME = ".taisph.lock"
 POLL_S = 0.2
 
 _NO_LOCKS = {errno.ENOSYS, errno.ENOLCK, errno.EOPNOTSUPP, errno.EINVAL}
-_held: dict[str, list] = {}        # realpath -> [thread id, depth, fd or None, created dir or None]
+_held: dict[str, list] = {}        # realpath -> [thread id, depth, fd or None, whether the lock made the dir]
 _held_guard = threading.Lock()
 _warned: set[str] = set()
 
@@ -100,6 +100,7 @@ def _take(directory: Path, wait: bool, what: str) -> tuple[int | None, bool]:
     path = directory / LOCK_NAME
     made = False
     waiting_said = False
+    vanished = 0
     while True:
         try:
             if not directory.is_dir():
@@ -112,7 +113,8 @@ def _take(directory: Path, wait: bool, what: str) -> tuple[int | None, bool]:
         try:
             fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
         except FileNotFoundError:   # removed by its last holder just now: make it again
-            if directory.exists() and not directory.is_dir():
+            vanished += 1
+            if vanished > 100 or directory.is_symlink() and not directory.exists():   # a dangling link
                 return None, made
             continue
         except OSError:   # a file where the directory should be, read-only, permissions: as above
