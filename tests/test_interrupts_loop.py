@@ -88,10 +88,11 @@ def test_a_sweep_stops_in_one_line_and_resumes(tmp_path, sig) -> None:
 
 
 def test_the_loop_stops_in_one_line_while_it_waits_for_a_collision(tmp_path) -> None:
-    """Ctrl-C after the N-body integration handed its first collision to the SPH workers."""
+    """Ctrl-C after the N-body integration handed its first collision to the SPH workers, with the progress
+    display on: the stop line starts a line of its own (the interrupted display ends without a newline)."""
     out = tmp_path / "E"
     proc = _start(["evolve", str(SCENARIOS / "evolve_embryos.toml"), "--out", str(out), "--no-compare",
-                   "--quiet", "--years", "400"], tmp_path)
+                   "--years", "400"], tmp_path)
     err, took = _stop(proc, signal.SIGINT, lambda: any((out / "collisions").glob("*/run/checkpoint.h5")),
                       "the loop")
     _one_stop_line(proc, err, f"taisph evolve --resume {out}")

@@ -232,8 +232,9 @@ def cmd_evolve(args) -> int:
     except KeyboardInterrupt:   # Ctrl-C or SIGTERM: the engine is closed, every snapshot and checkpoint whole
         then = f"continue with 'taisph evolve --resume {out}'" if (out / "evolve.json").is_file() else \
             "run the same command again"
-        print(f"taisph: stopped: every system's snapshots and every SPH collision's checkpoint are kept; {then}",
-              file=sys.stderr, flush=True)
+        end_of_display = "" if args.quiet else "\n"   # an interrupted progress display ends without a newline
+        print(f"{end_of_display}taisph: stopped: every system's snapshots and every SPH collision's checkpoint are "
+              f"kept; {then}", file=sys.stderr, flush=True)
         return 130
     _print_notes(console, runs, printed)
     print(open(out / "report.txt").read())
