@@ -174,7 +174,7 @@ def cmd_run(args) -> int:
 
     from taisph.config import load_scenario
     from taisph.io.lock import exclusive
-    from taisph.run import Runner, plan_resume
+    from taisph.run import Runner, plan_resume, run_dir_of
 
     console = Console(stderr=True, soft_wrap=True)   # status lines stay one line (never wrapped at 80 columns)
     max_particles = _max_particles(args.max_particles)
@@ -198,7 +198,7 @@ def cmd_run(args) -> int:
             arch = [f"runtime.arch={args.arch}"] if args.arch else []
             scenario = load_scenario(args.scenario, args.overrides + arch)
             rt = _init_runtime(scenario.runtime, args.arch, args.threads)
-            held.enter_context(exclusive(Path(args.out) if args.out else Path("runs") / scenario.simulation.name))
+            held.enter_context(exclusive(run_dir_of(scenario, args.out)))
             runner = Runner.fresh(args.scenario, args.out, args.overrides, overwrite=args.overwrite,
                                   arch=args.arch, scenario=scenario, max_particles=max_particles)
         for note in runner.notes:
@@ -288,8 +288,6 @@ def _snapshot_arg(text: str) -> str | int:
 
 
 def cmd_fragments(args) -> int:
-    from pathlib import Path
-
     from taisph.analysis.fragments import analyse_run, analyse_swift, summary_text
     from taisph.io.swift import is_swift_file
 
@@ -350,8 +348,6 @@ def _swift_names(items: list[str]) -> dict[int, tuple[str, bool]]:
 
 
 def cmd_export_swift(args) -> int:
-    from pathlib import Path
-
     from taisph.io.swift import scene_to_swift
     from taisph.run import DEFAULT_MAX_PARTICLES
 
@@ -407,8 +403,6 @@ def cmd_pipeline(args) -> int:
 
 
 def cmd_plot(args) -> int:
-    from pathlib import Path
-
     _startup.release()
     if (Path(args.run_dir) / "sweep.json").is_file():   # a sweep directory: outcome vs the varied keys
         from taisph.campaign.plot import plot_sweep as plot

@@ -71,12 +71,15 @@ startup = StartupInterrupts()
 @contextmanager
 def terminate_as_interrupt() -> Iterator[None]:
     """SIGTERM (a batch scheduler's time limit, ``kill``) raises KeyboardInterrupt in the block, as Ctrl-C does,
-    so a command stops with its one line on how to go on (main thread only; elsewhere nothing changes).
+    so a command stops with its one line on how to go on (main thread only; elsewhere nothing changes).  It
+    also releases the start-up hold of SIGINT (:data:`startup`): ``sweep``, ``qstar`` and ``evolve`` never
+    released it themselves, and ignored Ctrl-C for their whole run.
 
     A KeyboardInterrupt raised while a C library runs a Python callback (REBOUND's collision resolver) is
     dropped by ctypes as "unraisable": it is passed on as SIGINT, which REBOUND's own handler (installed
     while it integrates) turns into a clean stop of the integration.
     """
+    startup.release()   # a command that sets up its stop is past its start-up: Ctrl-C acts from here on
     if threading.current_thread() is not threading.main_thread():
         yield
         return
@@ -97,6 +100,13 @@ def terminate_as_interrupt() -> Iterator[None]:
     finally:
         signal.signal(signal.SIGTERM, old)
         sys.unraisablehook = old_hook
+
+
+def stopped(line: str, newline_first: bool = False) -> int:
+    """A command stopped by Ctrl-C or SIGTERM: ``taisph: LINE`` on stderr (after a newline where a progress
+    display was cut off mid-line), and the exit status 130."""
+    print(f"{chr(10) if newline_first else ''}taisph: {line}", file=sys.stderr, flush=True)
+    return 130
 
 
 @contextmanager

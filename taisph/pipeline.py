@@ -73,7 +73,7 @@ from taisph.nbody import handoff, run_nbody
 from taisph.nbody.report import report_text
 from taisph.nbody.system import PRESET_DIR, CollisionOrbit, available_presets, load_system
 from taisph.plot import plot_run
-from taisph.run import Runner
+from taisph.run import Runner, run_dir_of
 
 STAGES = ("sph", "fragments", "nbody", "plots")
 STAMP = "pipeline.json"
@@ -501,7 +501,7 @@ def run_pipeline(
     if not (b > 0 and math.isfinite(b)):
         raise ConfigError(src, "pipeline.linking_length", b, "must be a finite number > 0 (units of h)")
     excl = bool(exclude_damaged if exclude_damaged is not None else pcfg.exclude_damaged)
-    run_dir = Path(out_dir) if out_dir is not None else Path("runs") / cfg.simulation.name
+    run_dir = run_dir_of(cfg, out_dir)
 
     system_name = str(system) if system is not None else resolve_system_path(pcfg.system, scenario_path)
     spec = load_system(system_name)

@@ -76,6 +76,11 @@ RUN_OUTPUTS = ("snapshots", "checkpoint.h5", "conserved.csv", "failed_state.h5",
                "fragments", "nbody", "plots", "report.json", "pipeline.json")
 
 
+def run_dir_of(scenario: Scenario, out: str | Path | None = None) -> Path:
+    """The run directory: ``out`` where given, else ``runs/<simulation.name>``."""
+    return Path(out) if out else Path("runs") / scenario.simulation.name
+
+
 def _remove_outputs(run_dir: Path) -> None:
     """Delete the :data:`RUN_OUTPUTS` of ``run_dir`` (``--overwrite``, or a fresh run that failed to start)."""
     for name in RUN_OUTPUTS:
@@ -382,7 +387,7 @@ class Runner:
             if arch:
                 extra.append(f"runtime.arch={arch}")
             scenario = load_scenario(path, extra)
-        run_dir = Path(run_dir) if run_dir else Path("runs") / scenario.simulation.name
+        run_dir = run_dir_of(scenario, run_dir)
         if run_dir.exists() and not run_dir.is_dir():
             raise RunDirError(f"run directory {run_dir} is a file, not a directory: give another --out")
         existing = bool(entries(run_dir))

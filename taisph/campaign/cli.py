@@ -22,7 +22,7 @@ import sys
 from pathlib import Path
 
 from taisph.errors import ConfigError, RunDirError, SchedulerLost, WriteError
-from taisph.interrupts import startup, terminate_as_interrupt
+from taisph.interrupts import stopped, terminate_as_interrupt
 
 # numpy, h5py, pydantic, dask and taichi come in with taisph.campaign.sweep: imported inside the commands,
 # as taisph/cli.py does, so that ``taisph --help`` and the other commands do not pay for them.
@@ -137,12 +137,6 @@ def _sweep_inputs(args) -> tuple[dict, list]:
     return meta, points
 
 
-def _stopped(line: str) -> int:
-    """A campaign stopped by Ctrl-C or SIGTERM: its one line, exit status 130."""
-    print(f"taisph: {line}", file=sys.stderr, flush=True)
-    return 130
-
-
 def _check_target(target: str | None, scenarios) -> None:
     """``--target`` must name a body of every scenario it will be measured on (refused before any run)."""
     if target is None:
@@ -168,7 +162,6 @@ def cmd_sweep(args) -> int:
     from taisph.config.loader import portable_scenario_text
     from taisph.io.lock import exclusive
 
-    startup.release()   # start-up is done: Ctrl-C stops the command from here on (taisph.interrupts)
     _check_engine_args(args)
     meta, points = _sweep_inputs(args)
     out = Path(args.resume) if args.resume else Path(meta["out"])
@@ -210,7 +203,7 @@ def cmd_sweep(args) -> int:
     except KeyboardInterrupt:   # Ctrl-C or SIGTERM: the engine is closed, every point's files are whole
         then = f"continue with 'taisph sweep --resume {out}'" if (out / SWEEP_FILE).is_file() else \
             "run the same command again"
-        return _stopped(f"stopped: the points finished so far and the others' checkpoints are kept; {then}")
+        return stopped(f"stopped: the points finished so far and the others' checkpoints are kept; {then}")
     keys = meta["varied"]
     print("  ".join(keys + ["Q [J/kg]", "M_lr/M_t", "M_2/M_t", "D=1", "frags", "dE/E", "wall [s]", "N", "state"]))
     for r in rows:
@@ -249,7 +242,6 @@ def cmd_qstar(args) -> int:
     from taisph.config import load_scenario
     from taisph.io.lock import exclusive
 
-    startup.release()   # start-up is done: Ctrl-C stops the command from here on (taisph.interrupts)
     _check_engine_args(args)
     if args.from_sweep:
         table = Path(args.from_sweep) / "outcomes.csv"
@@ -283,7 +275,7 @@ def cmd_qstar(args) -> int:
             finally:
                 engine.close()
     except KeyboardInterrupt:   # Ctrl-C or SIGTERM: the engine is closed, every point's files are whole
-        return _stopped("stopped: the points finished so far and the others' checkpoints are kept; the same "
+        return stopped("stopped: the points finished so far and the others' checkpoints are kept; the same "
                         "command again reuses them and goes on")
     print(qstar_text(result))
     print(f"result: {out / 'qstar.json'}; table: {out / 'outcomes.csv'}")

@@ -17,7 +17,6 @@ from __future__ import annotations
 import argparse
 import functools
 import os
-import sys
 import time
 from pathlib import Path
 
@@ -25,7 +24,7 @@ from rich.table import Table
 
 from taisph.errors import ConfigError, RunDirError, SchedulerLost, WriteError
 from taisph.evolve.system import OUTCOME_MODELS, SPH_ISOLATIONS, load_evolve_system
-from taisph.interrupts import startup, terminate_as_interrupt
+from taisph.interrupts import stopped, terminate_as_interrupt
 from taisph.io.atomic import atomic_write_text
 from taisph.io.digest import file_sha256
 from taisph.io.json_seal import read_sealed_json, write_sealed_json
@@ -132,6 +131,12 @@ def _print_notes(console, runs, printed: dict[str, int]) -> None:
         printed[r.label] = len(r.notes)
 
 
+def _how_to_go_on(out: Path) -> str:
+    """After a stop or a failed write: ``--resume`` once the run directory holds its settings."""
+    return f"continue with 'taisph evolve --resume {out}'" if (out / "evolve.json").is_file() else \
+        "run the same command again"
+
+
 def cmd_evolve(args) -> int:
     from rich.console import Console
     from rich.live import Live
@@ -140,7 +145,6 @@ def cmd_evolve(args) -> int:
     from taisph.evolve.report import ensemble_report, plot_all, write_report
     from taisph.io.lock import exclusive
 
-    startup.release()   # start-up is done: Ctrl-C stops the command from here on (taisph.interrupts)
     _check_args(args)
     if args.resume:
         out = Path(args.resume)
@@ -223,19 +227,14 @@ def cmd_evolve(args) -> int:
                                     f"kept; with a scheduler again, continue with 'taisph evolve --resume {out}' "
                                     "(--scheduler ADDRESS for another one)") from None
             except OSError as exc:   # a full disk or a quota: each snapshot, ledger and report is written whole or not
-                again = f"continue with 'taisph evolve --resume {out}'" if (out / "evolve.json").is_file() else \
-                    "run the same command again"
-                raise WriteError.of(exc, out, f"every file written before is whole: free space, then {again}") from exc
+                raise WriteError.of(exc, out, f"every file written before is whole: free space, then "
+                                    f"{_how_to_go_on(out)}") from exc
             finally:
                 if engine is not None:
                     engine.close()
     except KeyboardInterrupt:   # Ctrl-C or SIGTERM: the engine is closed, every snapshot and checkpoint whole
-        then = f"continue with 'taisph evolve --resume {out}'" if (out / "evolve.json").is_file() else \
-            "run the same command again"
-        end_of_display = "" if args.quiet else "\n"   # an interrupted progress display ends without a newline
-        print(f"{end_of_display}taisph: stopped: every system's snapshots and every SPH collision's checkpoint are "
-              f"kept; {then}", file=sys.stderr, flush=True)
-        return 130
+        return stopped(f"stopped: every system's snapshots and every SPH collision's checkpoint are kept; "
+                       f"{_how_to_go_on(out)}", newline_first=not args.quiet)   # the display ends mid-line
     _print_notes(console, runs, printed)
     print(open(out / "report.txt").read())
     print(f"run directory: {out}")
