@@ -190,3 +190,45 @@ def test_run_dir_of_another_scenario_is_refused_and_a_longer_end_time_resumes(tm
     longer = run_scenario(_tiny(tmp_path, 0.0), tmp_path / "run", ["simulation.end_time=1.0"])
     assert longer["state"] == "resumed" and longer["t_end"] == pytest.approx(1.0)
     assert longer["steps"] > first["steps"]
+
+
+def test_a_heartbeat_cut_off_by_the_close_is_not_logged(capfd):
+    """A worker closing while its heartbeat is in flight cuts that heartbeat's connection, and distributed
+    logged it as an error with a traceback (a CI run's Ctrl-C'd loop ended with it).  The scheduler here
+    answers every heartbeat 0.8 s late, so that each worker's close meets one in flight: before the filter
+    both workers logged it at every close."""
+    import asyncio
+
+    with Engine(workers=2, dashboard=False) as engine:
+        handlers = engine.cluster.scheduler.handlers
+        answer = handlers["heartbeat_worker"]
+
+        async def late(*args, **kwargs):
+            await asyncio.sleep(0.8)
+            return answer(*args, **kwargs)
+
+        handlers["heartbeat_worker"] = late
+        time.sleep(2.0)
+    out, err = capfd.readouterr()
+    assert "Failed to communicate with scheduler during heartbeat" not in out + err, err
+
+
+def test_a_heartbeat_that_fails_while_the_worker_runs_is_still_logged():
+    import logging
+
+    from distributed.core import Status
+
+    from taisph.parallel.engine import _HeartbeatCutByClose
+
+    class Worker:
+        status = Status.running
+
+    worker = Worker()
+    quiet = _HeartbeatCutByClose(worker)
+    record = logging.LogRecord("distributed.worker", logging.ERROR, __file__, 1,
+                               "Failed to communicate with scheduler during heartbeat.", None, None)
+    assert quiet.filter(record)
+    worker.status = Status.closing
+    assert not quiet.filter(record)
+    other = logging.LogRecord("distributed.worker", logging.ERROR, __file__, 1, "Compute Failed", None, None)
+    assert quiet.filter(other)

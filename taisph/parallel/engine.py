@@ -34,6 +34,12 @@ ignore SIGINT (:class:`IgnoreInterrupt`, and SIGINT ignored while the cluster st
 inherit): only the command stops, closes the cluster and says how to resume.  Workers of an external
 scheduler are the user's own processes and keep their Ctrl-C.
 
+Closing.  A worker that closes while its heartbeat to the scheduler is in flight cuts that heartbeat's
+connection itself, and distributed logs it as an error with a traceback ("Failed to communicate with
+scheduler during heartbeat"): a page beside the command's last line, at the end of any sweep or loop, more
+often on a loaded machine.  The embedded cluster's workers drop that record once they are closing
+(:class:`QuietClose`); a heartbeat that fails while a worker runs is still logged.
+
 Errors.  A scheduler address that does not answer within ``connect_timeout`` seconds raises
 :class:`SchedulerError` (a :class:`taisph.errors.ConfigError`: one line, exit 2 in the CLI).
 """
@@ -53,6 +59,7 @@ from concurrent.futures import CancelledError
 
 import dask
 from distributed import Client, LocalCluster, wait
+from distributed.core import Status
 from distributed.diagnostics.plugin import WorkerPlugin
 
 from taisph import runtime
@@ -91,6 +98,31 @@ class IgnoreInterrupt(WorkerPlugin):
     async def setup(self, worker) -> None:
         if threading.current_thread() is threading.main_thread():   # the worker's event loop: its main thread
             signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+class _HeartbeatCutByClose(logging.Filter):
+    """Drops distributed's "Failed to communicate with scheduler during heartbeat" once the worker closes."""
+
+    MESSAGE = "Failed to communicate with scheduler during heartbeat"
+
+    def __init__(self, worker) -> None:
+        super().__init__()
+        self.worker = worker
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        closing = self.worker.status in (Status.closing, Status.closing_gracefully, Status.closed)
+        return not (closing and record.getMessage().startswith(self.MESSAGE))
+
+
+class QuietClose(WorkerPlugin):
+    """The embedded cluster's workers do not log the heartbeat that their own close cut off (module doc,
+    Closing).  The filter stays until the process ends: the close that cuts the heartbeat comes after the
+    plugins' teardown."""
+
+    name = "taisph-quiet-close"
+
+    async def setup(self, worker) -> None:
+        logging.getLogger("distributed.worker").addFilter(_HeartbeatCutByClose(worker))
 
 
 @contextlib.contextmanager
@@ -175,6 +207,7 @@ class Engine:
                                         dashboard_address=self.dashboard_address if serve else f"{self.host}:0")
             self.client = Client(self.cluster)
             self.client.register_plugin(IgnoreInterrupt(), name=IgnoreInterrupt.name)
+            self.client.register_plugin(QuietClose(), name=QuietClose.name)
 
     def _connect(self, address: str) -> None:
         if not isinstance(address, str) or not address.strip():
