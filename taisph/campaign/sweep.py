@@ -177,7 +177,7 @@ def run_points(engine: Engine, scenario_path: str | Path, points: list[Point], p
             try:
                 row = fut.result()
             except Exception as exc:   # noqa: BLE001 - retries exhausted: report the point, go on
-                row = {"status": "failed", "error": one_line(exc)}
+                row = {"status": "failed", "error": engine.failure(exc)}
             results[p.name] = row
             pending.discard(fut)
             if row.get("status") == "done":

@@ -481,7 +481,7 @@ def drive(runs: list[SystemRun], engine=None, sph_task: Callable | None = None, 
                     try:
                         outcome = r.future.result()
                     except Exception as exc:  # the task failed after its retries: keep the last snapshot
-                        r.state, r.error = "failed", f"{type(exc).__name__}: {exc}"
+                        r.state, r.error = "failed", engine.failure(exc)
                         continue
                     if TASK_FAILED in outcome:   # an error taisph names (sph_task.collision_task): one line
                         r.state, r.error = "failed", outcome[TASK_FAILED]

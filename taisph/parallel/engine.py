@@ -25,6 +25,10 @@ Faults.  ``retries`` counts two kinds of failure of a task:
   again on another worker, up to ``distributed.scheduler.allowed-failures`` times.  The embedded cluster
   sets that to ``retries``; an external scheduler keeps its own setting (Dask's default is 3).
 
+A task given up after that is reported by :meth:`Engine.failure` in one line: how the last of its worker
+processes ended (killed by SIGKILL: the out-of-memory killer, as a rule; SIGSEGV: a crash) instead of
+Dask's advice to read worker logs that the embedded cluster does not show (:mod:`taisph.parallel.deaths`).
+
 A task that writes a run directory with checkpoints (:func:`taisph.parallel.tasks.run_scenario`)
 continues from its last checkpoint when it is run again, so a retry costs at most one output interval.
 
@@ -64,6 +68,7 @@ from distributed.diagnostics.plugin import WorkerPlugin
 
 from taisph import runtime
 from taisph.errors import ConfigError, SchedulerLost
+from taisph.parallel.deaths import WorkerDeaths, why_failed
 
 
 class SchedulerError(ConfigError):
@@ -182,6 +187,7 @@ class Engine:
         self.client: Client | None = None
         self.notes: list[str] = []
         self.lost = False   # the scheduler went away (SchedulerLost raised)
+        self.deaths: WorkerDeaths | None = None   # the embedded cluster's worker ends (taisph.parallel.deaths)
 
     # ------------------------------------------------------------------ life cycle
     def start(self) -> Engine:
@@ -199,6 +205,7 @@ class Engine:
         serve = self.dashboard and importlib.util.find_spec("bokeh") is not None
         if self.dashboard and not serve:
             self.notes.append('no Dask dashboard: it needs bokeh (pip install "taisph[dashboard]")')
+        self.deaths = WorkerDeaths().attach()
         with dask.config.set({"distributed.scheduler.allowed-failures": self.retries}), _sigint_ignored():
             self.cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1, processes=True,
                                         host=self.host, silence_logs=logging.ERROR,
@@ -236,6 +243,8 @@ class Engine:
         if self.cluster is not None:
             self.cluster.close()
             self.cluster = None
+        if self.deaths is not None:
+            self.deaths.detach()
 
     def __enter__(self) -> Engine:
         try:
@@ -300,6 +309,11 @@ class Engine:
             raise SchedulerLost(self._lost()) from None
         self._check_connected(done)
         return set(done)
+
+    def failure(self, exc: BaseException) -> str:
+        """One line for a task that failed after its retries: a task whose worker processes kept dying
+        says how the last one ended and what usually causes that (:mod:`taisph.parallel.deaths`)."""
+        return why_failed(exc, self.deaths)
 
     def _check_connected(self, finished: set) -> None:
         """SchedulerLost if futures came back cancelled because the client is no longer connected (a
