@@ -418,15 +418,29 @@ COMMANDS = {"run": cmd_run, "validate": cmd_validate, "materials": cmd_materials
             "evolve": evolve_cli.cmd_evolve, "sweep": campaign_cli.cmd_sweep, "qstar": campaign_cli.cmd_qstar}
 
 
+def _versions() -> str:
+    """taisph's version and those of the libraries whose results it depends on (what a bug report needs;
+    Taichi's own import banner is off, :mod:`taisph`)."""
+    from importlib import metadata
+
+    from taisph import __version__
+
+    libs = []
+    for name in ("taichi", "rebound", "numpy", "dask", "distributed", "h5py"):
+        try:
+            libs.append(f"{name} {metadata.version(name)}")
+        except metadata.PackageNotFoundError:
+            libs.append(f"{name} missing")
+    return f"taisph {__version__} ({', '.join(libs)}; python {sys.version.split()[0]})"
+
+
 def main(argv: list[str] | None = None) -> int:
     _startup.hold()
     try:
         parser = _parser()
         args = parser.parse_args(argv)
         if args.version:
-            from taisph import __version__
-
-            print(f"taisph {__version__}")
+            print(_versions())
             return 0
         if args.command is None:
             parser.print_help()

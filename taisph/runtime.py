@@ -8,6 +8,8 @@ silently drop every compiled kernel and allocated array.
 
 from __future__ import annotations
 
+import contextlib
+import io
 import os
 import subprocess
 import sys
@@ -134,7 +136,10 @@ def init(arch: str = "cpu", precision: str = "f64", threads: int | None = None,
                   log_level=ti.WARN)
     if threads:
         kwargs["cpu_max_num_threads"] = int(threads)
-    ti.init(**kwargs)
+    # ti.init prints "[Taichi] Starting on arch=x64" on stdout, a command's result (taisph/__init__.py): the
+    # commands name the backend on stderr themselves (Runtime.describe), so the line is dropped
+    with contextlib.redirect_stdout(io.StringIO()):
+        ti.init(**kwargs)
     launch.install()          # lean kernel launches (taisph.launch), bit-identical to Taichi's own
     taichi_frontend.install()  # position strings formatted once (taisph.taichi_frontend), the same IR
     backend = str(ti.lang.impl.current_cfg().arch).split(".")[-1]

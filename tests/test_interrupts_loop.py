@@ -28,14 +28,20 @@ SCENARIOS = ROOT / "scenarios"
 
 
 def test_sigint_reaches_python_after_a_rebound_integration() -> None:
-    sim = rebound.Simulation()
-    sim.add(m=1.0)
-    sim.add(m=1e-3, a=1.0)
-    with sigint_handler_kept():
-        sim.integrate(10.0)
-    with pytest.raises(KeyboardInterrupt):
-        os.kill(os.getpid(), signal.SIGINT)
-        time.sleep(2.0)
+    # Python's own handler, as in a command typed at a terminal: a test session started in the background
+    # (`pytest &`, a CI script) inherits SIGINT ignored, and this test then failed whatever taisph did
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        sim = rebound.Simulation()
+        sim.add(m=1.0)
+        sim.add(m=1e-3, a=1.0)
+        with sigint_handler_kept():
+            sim.integrate(10.0)
+        with pytest.raises(KeyboardInterrupt):
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(2.0)
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 def _start(argv: list[str], cwd: Path) -> subprocess.Popen:

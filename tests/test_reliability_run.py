@@ -335,7 +335,8 @@ def test_ctrl_c_during_start_up_exits_130_in_one_line(tmp_path) -> None:
     130, one line, never a traceback, never ignored.  The delays count from Taichi's banner, which the
     child prints when it imports Taichi (the moment ``cli.main`` already runs): a fixed delay from the
     process start lands, on a loaded machine, in the interpreter's own start-up, before any of our code."""
-    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    # Taichi's import banner, off in taisph's commands unless the environment turns it on (taisph/__init__.py)
+    env = {**os.environ, "PYTHONUNBUFFERED": "1", "ENABLE_TAICHI_HEADER_PRINT": "1"}
     for delay in (0.0, 0.3, 0.7, 1.2):
         proc = subprocess.Popen([sys.executable, "-m", "taisph", "run", str(RINGS), "--quiet", "--out",
                                  str(tmp_path / f"r{delay}"), "--set", "setup.spacing=0.2",
