@@ -18,9 +18,12 @@ Errors caused by input print one line (file, key, value, reason) and exit with s
 errors of the file system (a read-only or missing output directory, a name too long).  Ctrl-C exits
 with status 130 and one line, at any moment: during start-up (imports, ``ti.init``) it is held until
 start-up is done, so that it never lands inside the import of a compiled extension, and one that a library
-swallows during set-up still stops the run before its first step (:mod:`taisph.interrupts`).
+swallows during set-up still stops the run before its first step (:mod:`taisph.interrupts`).  SIGTERM and
+SIGHUP (a hung-up terminal; not under ``nohup``) stop a command as Ctrl-C does, and a terminal or reader
+that went away never fails a command (:mod:`taisph.streams`).
 
-Imports: this module imports only the standard library, :mod:`taisph.errors`, :mod:`taisph.interrupts` and
+Imports: this module imports only the standard library, :mod:`taisph.errors`, :mod:`taisph.interrupts`,
+:mod:`taisph.streams` and
 the light command modules at the top, so that ``taisph --help`` and one-line errors of the argument parser
 are instant; each command imports what it needs (numpy, pydantic, h5py, and Taichi, whose import alone takes
 about a second) inside its function.
@@ -34,6 +37,7 @@ import contextlib
 import sys
 from pathlib import Path
 
+from taisph import streams
 from taisph.campaign import cli as campaign_cli
 from taisph.errors import TaisphError, WriteError
 from taisph.evolve import cli as evolve_cli
@@ -435,6 +439,8 @@ def _versions() -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
+    if argv is None:            # the command itself, not a call from Python: outlive a hung-up terminal
+        streams.install()
     _startup.hold()
     try:
         parser = _parser()

@@ -68,10 +68,20 @@ class StartupInterrupts:
 startup = StartupInterrupts()
 
 
+def stop_signals() -> tuple[int, ...]:
+    """The signals that stop a command as Ctrl-C does: SIGTERM (a batch scheduler's time limit, ``kill``) and
+    SIGHUP (the terminal hung up: an ssh connection dropped, the window closed), each unless this process
+    was started with it ignored (``nohup`` ignores SIGHUP so that the command runs on: it must).  Before,
+    SIGHUP killed a run on the spot, and everything since its last checkpoint (up to ``checkpoint_wall``,
+    600 s, of work) was lost; now the run writes its checkpoint and stops as on SIGTERM."""
+    wanted = [signal.SIGTERM] + ([signal.SIGHUP] if hasattr(signal, "SIGHUP") else [])
+    return tuple(s for s in wanted if signal.getsignal(s) is not signal.SIG_IGN)
+
+
 @contextmanager
 def terminate_as_interrupt() -> Iterator[None]:
-    """SIGTERM (a batch scheduler's time limit, ``kill``) raises KeyboardInterrupt in the block, as Ctrl-C does,
-    so a command stops with its one line on how to go on (main thread only; elsewhere nothing changes).  It
+    """SIGTERM and SIGHUP (:func:`stop_signals`) raise KeyboardInterrupt in the block, as Ctrl-C does, so a
+    command stops with its one line on how to go on (main thread only; elsewhere nothing changes).  It
     also releases the start-up hold of SIGINT (:data:`startup`): ``sweep``, ``qstar`` and ``evolve`` never
     released it themselves, and ignored Ctrl-C for their whole run.
 
@@ -93,12 +103,14 @@ def terminate_as_interrupt() -> Iterator[None]:
         else:
             old_hook(info)
 
-    old, old_hook = signal.signal(signal.SIGTERM, handler), sys.unraisablehook
+    old = {sig: signal.signal(sig, handler) for sig in stop_signals()}
+    old_hook = sys.unraisablehook
     sys.unraisablehook = unraisable
     try:
         yield
     finally:
-        signal.signal(signal.SIGTERM, old)
+        for sig, previous in old.items():
+            signal.signal(sig, previous)
         sys.unraisablehook = old_hook
 
 

@@ -607,7 +607,8 @@ class Runner:
 
 
 class _DeferredStop:
-    """SIGINT and SIGTERM during a run only set a flag; the run stops at the next step boundary.
+    """SIGINT, SIGTERM and SIGHUP (:func:`taisph.interrupts.stop_signals`) during a run only set a flag; the
+    run stops at the next step boundary.
 
     A KeyboardInterrupt raised between two kernel launches of a step would leave the state half-updated
     (the arrays of the start of the step swapped, the corrector not applied) and the checkpoint written on
@@ -616,15 +617,13 @@ class _DeferredStop:
     the main thread (Python delivers signals there); elsewhere signals behave as before.
     """
 
-    SIGNALS = (signal.SIGINT, signal.SIGTERM)
-
     def __init__(self) -> None:
         self.received: int | None = None
         self._old: dict = {}
 
     def __enter__(self) -> _DeferredStop:
         if threading.current_thread() is threading.main_thread():
-            for sig in self.SIGNALS:
+            for sig in (signal.SIGINT, *interrupts.stop_signals()):
                 self._old[sig] = signal.signal(sig, self._handler)
             if interrupts.startup.take():   # a Ctrl-C of the set-up that a library swallowed (taisph.interrupts)
                 self.received = signal.SIGINT
