@@ -18,11 +18,14 @@ import sys
 import time
 from pathlib import Path
 
+import psutil
 import pytest
 
 from taisph.interrupts import stop_signals
 from taisph.io.checkpoint import read_checkpoint
 from taisph.streams import SurvivingStream
+
+from .test_parallel import TINY
 
 ROOT = Path(__file__).resolve().parent.parent
 SOD = ROOT / "scenarios" / "sod.toml"
@@ -74,6 +77,23 @@ def test_under_nohup_a_hang_up_neither_stops_nor_fails_the_run(tmp_path) -> None
                             "particles, dim", wait_s=0.5, ignore_hup=True)
     assert status == 0, status
     assert len(list((out / "snapshots").glob("snap_*.h5"))) == 3
+
+
+def test_a_hang_up_stops_a_sweep_and_its_workers(tmp_path) -> None:
+    """The hang-up reaches the command and its embedded cluster's workers (one process group); the workers
+    ignore it and the command closes them: exit 130, no process left, every point's files whole."""
+    (tmp_path / "tiny.toml").write_text(TINY.replace("ANGLE", "0.0"))
+    out = tmp_path / "S"
+    started = time.time()
+    status = _on_a_terminal(["sweep", str(tmp_path / "tiny.toml"), "--vary", "impact.speed=1500,2000", "--set",
+                             "simulation.end_time=200.0", "--out", str(out), "--workers", "1"],
+                            "points in", wait_s=4.0)
+    assert status == 130, status
+    time.sleep(1.0)
+    left = [p for p in psutil.process_iter(["cmdline", "create_time"]) if p.info["create_time"] >= started - 1
+            and (str(out) in " ".join(p.info["cmdline"] or []) or "spawn_main" in " ".join(p.info["cmdline"] or []))]
+    assert not left, left   # neither the command nor a worker process of its cluster
+    assert any((out / "points").glob("*/checkpoint.h5"))
 
 
 def test_a_stream_whose_reader_is_gone_goes_to_dev_null_and_others_errors_stay() -> None:

@@ -35,8 +35,8 @@ continues from its last checkpoint when it is run again, so a retry costs at mos
 Ctrl-C.  A terminal sends SIGINT to the whole process group, the embedded cluster's worker processes too,
 which died of it with a page of tracebacks while the command waited for their tasks forever.  Those workers
 ignore SIGINT (:class:`IgnoreInterrupt`, and SIGINT ignored while the cluster starts them, which they
-inherit): only the command stops, closes the cluster and says how to resume.  Workers of an external
-scheduler are the user's own processes and keep their Ctrl-C.
+inherit), and SIGHUP, which a hung-up terminal sends them: only the command stops, closes the cluster and
+says how to resume.  Workers of an external scheduler are the user's own processes and keep their Ctrl-C.
 
 Closing.  A worker that closes while its heartbeat to the scheduler is in flight cuts that heartbeat's
 connection itself, and distributed logs it as an error with a traceback ("Failed to communicate with
@@ -96,13 +96,16 @@ class TaichiRuntime(WorkerPlugin):
 
 
 class IgnoreInterrupt(WorkerPlugin):
-    """The embedded cluster's workers ignore SIGINT, also a worker its nanny restarts (module doc, Ctrl-C)."""
+    """The embedded cluster's workers ignore SIGINT and SIGHUP, also a worker its nanny restarts (module doc,
+    Ctrl-C): a terminal that hangs up sends SIGHUP to the whole process group, as Ctrl-C sends SIGINT."""
 
     name = "taisph-ignore-sigint"
 
     async def setup(self, worker) -> None:
         if threading.current_thread() is threading.main_thread():   # the worker's event loop: its main thread
             signal.signal(signal.SIGINT, signal.SIG_IGN)
+            if hasattr(signal, "SIGHUP"):
+                signal.signal(signal.SIGHUP, signal.SIG_IGN)
 
 
 class _HeartbeatCutByClose(logging.Filter):
