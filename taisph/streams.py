@@ -2,11 +2,10 @@
 
 A job started from an ssh session and left running (``taisph run big.toml &`` then ``exit``, a disowned
 job, ``nohup`` with stderr still on the terminal) loses its terminal when the session ends: every write to
-it then fails with EIO.  Before, the first progress line or the summary after the last step raised
-``OSError: [Errno 5] Input/output error``, and a run that had finished every step and written every
-snapshot ended with ``taisph: error: Input/output error`` and exit status 2, the status of bad input (1
-where that line failed too); a reader that went away (``taisph sweep ... | head -3``) is the same class,
-EPIPE.
+it then fails with EIO.  Before, a run that had done every step and written every snapshot ended with
+``taisph: error: Input/output error`` (its summary table could not be printed) and exit status 2, the
+status of bad input, or 1 where that line failed too (tests/test_hangup.py); a reader that went away
+(``taisph sweep ... | head -3``) is the same class of fault, EPIPE.
 
 :func:`install` wraps ``sys.stdout`` and ``sys.stderr``: the first write or flush that fails with EIO,
 EPIPE or ENXIO points the stream's file descriptor at ``/dev/null`` (``dup2``), so that this write and every

@@ -57,6 +57,7 @@ class WorkerDeaths(logging.Handler):
         self.over_memory: dict[int, str] = {}   # pid -> the budget its nanny ended it at ("95%")
         self._changed = threading.Condition()
         self._scheduler_line = _GaveUpLine()
+        self._level: int | None = None   # the nanny logger's own level before attach
 
     def emit(self, record: logging.LogRecord) -> None:
         message = record.getMessage()
@@ -91,13 +92,18 @@ class WorkerDeaths(logging.Handler):
     def attach(self) -> WorkerDeaths:
         logger = logging.getLogger(NANNY_LOGGER)
         logger.addHandler(self)
+        self._level = logger.level
         if logger.getEffectiveLevel() > logging.INFO:   # a user's logging setup may have raised it
             logger.setLevel(logging.INFO)
         logging.getLogger(SCHEDULER_LOGGER).addFilter(self._scheduler_line)
         return self
 
     def detach(self) -> None:
-        logging.getLogger(NANNY_LOGGER).removeHandler(self)
+        logger = logging.getLogger(NANNY_LOGGER)
+        logger.removeHandler(self)
+        if self._level is not None:
+            logger.setLevel(self._level)
+            self._level = None
         logging.getLogger(SCHEDULER_LOGGER).removeFilter(self._scheduler_line)
 
 
