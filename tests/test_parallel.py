@@ -218,13 +218,13 @@ def test_a_heartbeat_that_fails_while_the_worker_runs_is_still_logged():
 
     from distributed.core import Status
 
-    from taisph.parallel.engine import _HeartbeatCutByClose
+    from taisph.parallel.engine import _SaidByTheCommand
 
     class Worker:
         status = Status.running
 
     worker = Worker()
-    quiet = _HeartbeatCutByClose(worker)
+    quiet = _SaidByTheCommand(worker)
     record = logging.LogRecord("distributed.worker", logging.ERROR, __file__, 1,
                                "Failed to communicate with scheduler during heartbeat.", None, None)
     assert quiet.filter(record)

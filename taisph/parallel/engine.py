@@ -42,7 +42,13 @@ Closing.  A worker that closes while its heartbeat to the scheduler is in flight
 connection itself, and distributed logs it as an error with a traceback ("Failed to communicate with
 scheduler during heartbeat"): a page beside the command's last line, at the end of any sweep or loop, more
 often on a loaded machine.  The embedded cluster's workers drop that record once they are closing
-(:class:`QuietClose`); a heartbeat that fails while a worker runs is still logged.
+(:class:`QuietWorkerLog`); a heartbeat that fails while a worker runs is still logged.  They also drop the
+traceback of a taisph plugin that failed to set up (``--arch cuda`` on a machine without CUDA: 30 lines, the
+same error each worker): the command raises that error in one line.
+
+Workers that cannot start.  A worker of an external scheduler without taisph installed, or one whose
+Taichi runtime does not start, made :meth:`Engine.start` fail in a page of traceback; it is a
+:class:`SchedulerError` in one line now, and the engine is closed again.
 
 Errors.  A scheduler address that does not answer within ``connect_timeout`` seconds raises
 :class:`SchedulerError` (a :class:`taisph.errors.ConfigError`: one line, exit 2 in the CLI).
@@ -66,8 +72,8 @@ from distributed import Client, LocalCluster, wait
 from distributed.core import Status
 from distributed.diagnostics.plugin import WorkerPlugin
 
-from taisph import runtime
-from taisph.errors import ConfigError, SchedulerLost
+from taisph import __version__, runtime
+from taisph.errors import ConfigError, SchedulerLost, TaisphError
 from taisph.parallel.deaths import WorkerDeaths, why_failed
 
 
@@ -108,29 +114,36 @@ class IgnoreInterrupt(WorkerPlugin):
                 signal.signal(signal.SIGHUP, signal.SIG_IGN)
 
 
-class _HeartbeatCutByClose(logging.Filter):
-    """Drops distributed's "Failed to communicate with scheduler during heartbeat" once the worker closes."""
+class _SaidByTheCommand(logging.Filter):
+    """Drops two records of distributed's worker log that only repeat, as a page of traceback, what the
+    command says in one line or need not say: the heartbeat cut off by the worker's own close ("Failed to
+    communicate with scheduler during heartbeat", once the worker is closing), and the failed set-up of one
+    of taisph's plugins ("Worker plugin taisph-... failed to setup": the command raises that error)."""
 
-    MESSAGE = "Failed to communicate with scheduler during heartbeat"
+    HEARTBEAT = "Failed to communicate with scheduler during heartbeat"
+    PLUGIN = "Worker plugin taisph-"
 
     def __init__(self, worker) -> None:
         super().__init__()
         self.worker = worker
 
     def filter(self, record: logging.LogRecord) -> bool:
+        message = record.getMessage()
+        if message.startswith(self.PLUGIN) and message.endswith("failed to setup"):
+            return False
         closing = self.worker.status in (Status.closing, Status.closing_gracefully, Status.closed)
-        return not (closing and record.getMessage().startswith(self.MESSAGE))
+        return not (closing and message.startswith(self.HEARTBEAT))
 
 
-class QuietClose(WorkerPlugin):
-    """The embedded cluster's workers do not log the heartbeat that their own close cut off (module doc,
-    Closing).  The filter stays until the process ends: the close that cuts the heartbeat comes after the
-    plugins' teardown."""
+class QuietWorkerLog(WorkerPlugin):
+    """The embedded cluster's workers do not log what the command says itself (:class:`_SaidByTheCommand`;
+    module doc, Closing).  The filter stays until the process ends: the close that cuts the heartbeat comes
+    after the plugins' teardown."""
 
-    name = "taisph-quiet-close"
+    name = "taisph-quiet-worker-log"
 
     async def setup(self, worker) -> None:
-        logging.getLogger("distributed.worker").addFilter(_HeartbeatCutByClose(worker))
+        logging.getLogger("distributed.worker").addFilter(_SaidByTheCommand(worker))
 
 
 @contextlib.contextmanager
@@ -194,15 +207,47 @@ class Engine:
 
     # ------------------------------------------------------------------ life cycle
     def start(self) -> Engine:
+        """Start the embedded cluster or connect, and start Taichi on every worker; on any failure the engine
+        is closed again (no cluster left behind) and the error raised."""
         if self.client is not None:
             return self
-        if self.scheduler is None:
-            self._start_local()
-        else:
-            self._connect(self.scheduler)
-        self.client.register_plugin(TaichiRuntime(self.arch, self.precision, self.threads_per_worker),
-                                    name=TaichiRuntime.name)
+        try:
+            if self.scheduler is None:
+                self._start_local()
+            else:
+                self._connect(self.scheduler)
+            self._start_taichi()
+        except BaseException:
+            self.close()
+            raise
         return self
+
+    def _start_taichi(self) -> None:
+        """Register :class:`TaichiRuntime`.  A worker that cannot start it made the command end in a page of
+        traceback (an external cluster's worker without taisph installed: distributed re-raises the worker's
+        ``ModuleNotFoundError`` as a bare ``Exception``); now a :class:`SchedulerError` in one line.  An error
+        taisph names (a backend that does not start, ``--arch cuda`` without CUDA) is raised as it is."""
+        try:
+            self.client.register_plugin(TaichiRuntime(self.arch, self.precision, self.threads_per_worker),
+                                        name=TaichiRuntime.name)
+        except BaseException as exc:
+            # the scheduler keeps a registered plugin and sets it up on every worker that joins later: a
+            # worker that cannot unpickle it stops at once ("failure-to-start"), so one failed start left an
+            # external cluster without workers, and the next command waited for them for ever
+            with contextlib.suppress(Exception):
+                self.client.unregister_worker_plugin(TaichiRuntime.name)
+            if isinstance(exc, TaisphError) or not isinstance(exc, Exception):
+                raise
+            text = " ".join(str(exc).split()) or type(exc).__name__
+            if "No module named 'taisph'" in text:
+                reason = (f"its workers cannot import taisph ({text}): install taisph {__version__} in the Python "
+                          "environment of every worker")
+            else:
+                reason = f"a worker could not start taisph's Taichi runtime: {text}"
+            raise SchedulerError(None, "scheduler", self.scheduler or "the embedded LocalCluster", reason) from None
+        if self.scheduler is not None and self.n_workers == 0:
+            self.notes.append(f"the scheduler at {self.scheduler} has no workers yet: the tasks wait until one "
+                              f"connects (dask worker {self.scheduler} on each machine, or dask-jobqueue)")
 
     def _start_local(self) -> None:
         serve = self.dashboard and importlib.util.find_spec("bokeh") is not None
@@ -217,7 +262,7 @@ class Engine:
                                         dashboard_address=self.dashboard_address if serve else f"{self.host}:0")
             self.client = Client(self.cluster)
             self.client.register_plugin(IgnoreInterrupt(), name=IgnoreInterrupt.name)
-            self.client.register_plugin(QuietClose(), name=QuietClose.name)
+            self.client.register_plugin(QuietWorkerLog(), name=QuietWorkerLog.name)
 
     def _connect(self, address: str) -> None:
         if not isinstance(address, str) or not address.strip():
@@ -250,11 +295,7 @@ class Engine:
             self.deaths.detach()
 
     def __enter__(self) -> Engine:
-        try:
-            return self.start()
-        except BaseException:
-            self.close()
-            raise
+        return self.start()
 
     def __exit__(self, *exc) -> None:
         self.close()
