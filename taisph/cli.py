@@ -39,7 +39,7 @@ from pathlib import Path
 
 from taisph import streams
 from taisph.campaign import cli as campaign_cli
-from taisph.errors import TaisphError, WriteError
+from taisph.errors import TaisphError, WriteError, one_line
 from taisph.evolve import cli as evolve_cli
 from taisph.interrupts import startup as _startup
 
@@ -453,21 +453,17 @@ def main(argv: list[str] | None = None) -> int:
             return 2
         return COMMANDS[args.command](args)
     except TaisphError as exc:
-        print(f"taisph: error: {_one_line(exc)}", file=sys.stderr)
+        print(f"taisph: error: {one_line(exc)}", file=sys.stderr)
         return 2
     except OSError as exc:   # the file system refused: read-only or missing directory, name too long, disk full
         where = f" ({exc.filename})" if exc.filename else ""
-        print(f"taisph: error: {exc.strerror or _one_line(exc)}{where}", file=sys.stderr)
+        print(f"taisph: error: {exc.strerror or ' '.join(str(exc).split())}{where}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("taisph: interrupted", file=sys.stderr)
         return 130
     finally:
         _startup.restore()
-
-
-def _one_line(exc: BaseException) -> str:
-    return " ".join(str(exc).split())
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -7,6 +7,14 @@ class TaisphError(Exception):
     """Base class of every error caused by input (scenario, material, system file) or a bad state."""
 
 
+def one_line(exc: BaseException) -> str:
+    """An exception's message on one line (whitespace and newlines folded): an error taisph names, or a bare
+    ``Exception`` (distributed re-raises a worker's error it cannot rebuild as one), as its text; any other
+    with its type in front (``ValueError: ...``), as a failed point, task or command reports it."""
+    text = " ".join(str(exc).split())
+    return text if isinstance(exc, TaisphError) or type(exc) is Exception else f"{type(exc).__name__}: {text}"
+
+
 class ConfigError(TaisphError, ValueError):
     """A scenario or system file (or an API argument) is malformed: names the file, the key and the value."""
 

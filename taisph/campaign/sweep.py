@@ -39,7 +39,7 @@ from pathlib import Path
 from taisph.analysis.outcome import target_outcome
 from taisph.campaign.points import Point
 from taisph.config import load_scenario
-from taisph.errors import RunDirError, TaisphError
+from taisph.errors import RunDirError, TaisphError, one_line
 from taisph.io.atomic import atomic_path
 from taisph.io.digest import file_sha256
 from taisph.io.json_seal import read_sealed_cache, read_sealed_json, write_sealed_json
@@ -62,11 +62,6 @@ OUTCOME_COLUMNS = ("point", "status", "error", "Q", "largest_mass_fraction", "la
                    "second_mass_fraction", "second_speed", "damaged_mass_fraction", "n_fragments", "n_resolved",
                    "energy_error", "wall_s", "sph_wall_s", "n_particles", "target_particles", "t_end", "steps",
                    "state")
-
-
-def one_line(exc: BaseException) -> str:
-    text = " ".join(str(exc).split())
-    return f"{type(exc).__name__}: {text}" if not isinstance(exc, TaisphError) else text
 
 
 def impact_energy(run_dir: Path, scenario) -> float:

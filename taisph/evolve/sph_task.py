@@ -34,7 +34,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 import taisph.runtime as runtime
-from taisph.errors import ConfigError, TaisphError, WriteError
+from taisph.errors import ConfigError, TaisphError, WriteError, one_line
 from taisph.evolve.loop import TASK_FAILED
 from taisph.io.atomic import atomic_write_text
 from taisph.parallel import resolve_sph
@@ -94,7 +94,7 @@ def collision_task(task: Callable[..., dict], collision: dict, collisions_dir: s
     try:
         return task(collision, collisions_dir, settings, arch, threads)
     except TaisphError as exc:
-        return {TASK_FAILED: " ".join(str(exc).split())}
+        return {TASK_FAILED: one_line(exc)}
 
 
 def main(argv: list[str]) -> int:
@@ -104,7 +104,7 @@ def main(argv: list[str]) -> int:
         outcome = resolve_sph(json.loads(Path(c_path).read_text()), collisions_dir,
                               json.loads(Path(s_path).read_text()))
     except TaisphError as exc:   # one line for the parent (resolve_sph_in_process), as the CLI writes it
-        print(ERROR_PREFIX + " ".join(str(exc).split()), file=sys.stderr)
+        print(ERROR_PREFIX + one_line(exc), file=sys.stderr)
         return 2
     atomic_write_text(o_path, json.dumps(outcome))
     return 0

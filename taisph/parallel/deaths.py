@@ -27,7 +27,7 @@ import threading
 
 from distributed.scheduler import KilledWorker
 
-from taisph.errors import TaisphError
+from taisph.errors import one_line
 
 NANNY_LOGGER = "distributed.nanny"
 SCHEDULER_LOGGER = "distributed.scheduler"
@@ -127,8 +127,7 @@ def why_failed(exc: BaseException, deaths: WorkerDeaths | None, wait_s: float = 
     """One line for a task that failed: a ``KilledWorker`` in taisph's words (module doc), an error taisph
     names as its text, any other exception as its type and text, on one line."""
     if not isinstance(exc, KilledWorker):
-        text = " ".join(str(exc).split())
-        return text if isinstance(exc, TaisphError) else f"{type(exc).__name__}: {text}"
+        return one_line(exc)
     deaths_n = exc.allowed_failures + 1
     times = "once" if deaths_n == 1 else f"{deaths_n} times"
     pid = getattr(exc.last_worker, "pid", None)

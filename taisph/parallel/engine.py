@@ -73,7 +73,7 @@ from distributed.core import Status
 from distributed.diagnostics.plugin import WorkerPlugin
 
 from taisph import __version__, runtime
-from taisph.errors import ConfigError, SchedulerLost, TaisphError
+from taisph.errors import ConfigError, SchedulerLost, TaisphError, one_line
 from taisph.parallel.deaths import WorkerDeaths, why_failed
 
 
@@ -238,7 +238,7 @@ class Engine:
                 self.client.unregister_worker_plugin(TaichiRuntime.name)
             if isinstance(exc, TaisphError) or not isinstance(exc, Exception):
                 raise
-            text = " ".join(str(exc).split()) or type(exc).__name__
+            text = one_line(exc)
             if "No module named 'taisph'" in text:
                 reason = (f"its workers cannot import taisph ({text}): install taisph {__version__} in the Python "
                           "environment of every worker")
