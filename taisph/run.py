@@ -36,6 +36,7 @@ from pathlib import Path
 
 import numpy as np
 import tomli_w
+from rich.console import Console
 from rich.live import Live
 
 from taisph import interrupts
@@ -708,8 +709,10 @@ class _Progress:
     """Live progress: simulated time / end time, step, dt, N, wall-clock rate and time left."""
 
     def __init__(self, sim, end: float, enabled: bool) -> None:
-        self.sim, self.end, self.enabled = sim, end, enabled
-        self.tty = sys.stderr.isatty()
+        # no stderr at all (a process started with it closed, outside the command line): no progress,
+        # which print() would otherwise send to stdout
+        self.sim, self.end, self.enabled = sim, end, enabled and sys.stderr is not None
+        self.tty = self.enabled and sys.stderr.isatty()
         self.wall0 = time.monotonic()
         self.step0 = sim.step_count
         self.t0 = sim.t
@@ -718,7 +721,8 @@ class _Progress:
 
     def __enter__(self):
         if self.enabled and self.tty:
-            self._live = Live(self._text(), refresh_per_second=4, transient=False)
+            # on stderr, the terminal self.tty looked at: stdout carries the summary (``> summary.txt``)
+            self._live = Live(self._text(), console=Console(stderr=True), refresh_per_second=4, transient=False)
             self._live.__enter__()
         return self
 
