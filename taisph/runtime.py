@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import taichi as ti
 
-from taisph import launch, taichi_frontend
+from taisph import caches, launch, taichi_frontend
 from taisph.errors import TaisphError
 
 ARCHS = ("cpu", "gpu", "cuda", "vulkan", "metal")
@@ -130,6 +130,8 @@ def init(arch: str = "cpu", precision: str = "f64", threads: int | None = None,
     start, note = resolve_arch(arch)
     if note:
         print(f"taisph: {note}", file=sys.stderr, flush=True)
+    if offline_cache:   # a home that cannot be written crashed the process at exit (taisph.caches)
+        offline_cache = caches.taichi_kernel_cache()
     ti_arch = {"cpu": ti.cpu, "cuda": ti.cuda, "vulkan": ti.vulkan, "metal": ti.metal}[start]
     kwargs = dict(arch=ti_arch, default_fp=ti.f64 if precision == "f64" else ti.f32,
                   default_ip=ti.i32, debug=debug, offline_cache=offline_cache,

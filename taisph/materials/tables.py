@@ -93,6 +93,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
+from taisph import caches
 from taisph.errors import ConfigError, ExtraMissingError
 from taisph.io import hdf5
 from taisph.io.atomic import atomic_write_text
@@ -268,6 +269,8 @@ def cached_table(source: str, material: str = "", base: Path | None = None) -> P
     if not source.startswith(WOMA_PREFIX):   # a user's table: one cache file per source path
         name += "-" + hashlib.sha1(str(path).encode()).hexdigest()[:8]
     out = cache_dir() / f"{name}.h5"
+    if not (out.is_file() and _intact(out)):   # to be built: in a directory that can be written
+        out = caches.writable_dir(out.parent, "the EOS table cache", "eos") / out.name
     if out.is_file() and _intact(out):
         try:
             with h5py.File(out, "r") as f:

@@ -72,7 +72,7 @@ from distributed import Client, LocalCluster, wait
 from distributed.core import Status
 from distributed.diagnostics.plugin import WorkerPlugin
 
-from taisph import __version__, runtime
+from taisph import __version__, caches, runtime
 from taisph.errors import ConfigError, SchedulerLost, TaisphError, one_line
 from taisph.parallel.deaths import WorkerDeaths, why_failed
 
@@ -254,6 +254,7 @@ class Engine:
         if self.dashboard and not serve:
             self.notes.append('no Dask dashboard: it needs bokeh (pip install "taisph[dashboard]")')
         self.deaths = WorkerDeaths().attach()
+        caches.taichi_kernel_cache()   # its choice reaches the workers through their environment
         with dask.config.set({"distributed.scheduler.allowed-failures": self.retries}), _sigint_ignored():
             self.cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1, processes=True,
                                         host=self.host, silence_logs=logging.ERROR,

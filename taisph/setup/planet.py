@@ -79,6 +79,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from taisph import caches
 from taisph.errors import ConfigError, ExtraMissingError
 from taisph.io.digest import file_sha256
 from taisph.materials.tables import INSTALL_HINT, WOMA_PREFIX, WOMA_TABLES, cache_root, woma_data_dir
@@ -592,6 +593,8 @@ def _cached_profile(s: PlanetSpec, prefix: str) -> PlanetProfile:
             pass
         else:
             _check_kepler(s.spin_period, radius, mass, prefix)
+    if not path.is_file():   # to be built: cached where it can be written (taisph.caches)
+        path = caches.writable_dir(path.parent, "the planet profile cache", "planets") / path.name
     if path.is_file():
         try:
             with np.load(path) as z:
