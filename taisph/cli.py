@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import os
 import sys
 from pathlib import Path
 
@@ -438,6 +439,19 @@ def _versions() -> str:
     return f"taisph {__version__} ({', '.join(libs)}; python {sys.version.split()[0]})"
 
 
+def _working_directory_exists() -> None:
+    """A shell whose directory was removed under it (another job cleaned it, a checkout dropped it) starts
+    the command in a directory that is gone.  ``taisph run`` then ended with ``taisph: error: No such file or
+    directory``, naming nothing, and ``taisph sweep`` with a page of traceback (``Nanny failed to start``, exit
+    1), its workers started in that directory; now one line names it, exit 2."""
+    try:
+        os.getcwd()
+    except FileNotFoundError:
+        gone = os.environ.get("PWD") or "the current directory"
+        raise TaisphError(f"the working directory {gone} no longer exists (removed while the shell was in it): "
+                          "cd to one that exists and run the command again") from None
+
+
 def main(argv: list[str] | None = None) -> int:
     if argv is None:            # the command itself, not a call from Python: outlive a hung-up terminal
         streams.install()
@@ -451,6 +465,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.command is None:
             parser.print_help()
             return 2
+        _working_directory_exists()
         return COMMANDS[args.command](args)
     except TaisphError as exc:
         print(f"taisph: error: {one_line(exc)}", file=sys.stderr)
