@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import copy
 import math
-import os
 import shutil
 import signal
 import sys
@@ -39,7 +38,7 @@ import tomli_w
 from rich.console import Console
 from rich.live import Live
 
-from taisph import interrupts
+from taisph import interrupts, memory
 from taisph.config import Scenario, load_scenario, scenario_to_toml
 from taisph.config.loader import apply_overrides, parse_value, read_toml, validate_scenario
 from taisph.errors import ConfigError, RunDirError, StateError, WriteError
@@ -184,18 +183,10 @@ def _planet_count(scenario: Scenario, b) -> int:
 
 
 def available_memory() -> int | None:
-    """Bytes of memory available to a new allocation (Linux: MemAvailable), or None where unknown."""
-    try:
-        with open("/proc/meminfo") as f:
-            for line in f:
-                if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) * 1024
-    except (OSError, ValueError, IndexError):
-        pass
-    try:
-        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
-    except (ValueError, OSError, AttributeError):
-        return None
+    """Bytes of memory available to a new allocation, the job's memory limit included (:mod:`taisph.memory`),
+    or None where unknown."""
+    free = memory.available()
+    return None if free is None else free.bytes
 
 
 def check_size(scenario: Scenario, source: str | None = None,
@@ -211,11 +202,11 @@ def check_size(scenario: Scenario, source: str | None = None,
         raise ConfigError(source, spacing_key, _spacing_of(scenario, key),
                           f"gives about {est.n:.3g} particles ({key}: {biggest:.3g}), ~{gib:.3g} GiB; the "
                           f"limit is {max_particles:.3g} (raise it with --max-particles)")
-    avail = available_memory()
-    if avail is not None and est.bytes > avail:
+    avail = memory.available()
+    if avail is not None and est.bytes > avail.bytes:
         raise ConfigError(source, spacing_key, _spacing_of(scenario, key),
                           f"gives about {est.n:.3g} particles x {est.bytes_per_particle} bytes = {gib:.3g} GiB, "
-                          f"more than the {avail / 2**30:.3g} GiB of memory available")
+                          f"more than the {avail.bytes / 2**30:.3g} GiB {avail.source}")
     return est
 
 

@@ -264,7 +264,7 @@ def test_a_huge_scenario_is_refused_before_allocation(capsys) -> None:
     rc, lines = _main("validate", str(RINGS), "--max-particles", "100", capsys=capsys)
     _one_error_line(rc, lines, "the limit is 100")
     scen = load_scenario(RINGS, ["setup.spacing=1e-4"])
-    with pytest.raises(ConfigError, match="GiB of memory available"):
+    with pytest.raises(ConfigError, match=r"GiB, more than the [0-9.e+]+ GiB (of memory available|that the limit)"):
         check_size(scen, max_particles=None)   # ~1e10 particles: beyond any machine's memory
 
 

@@ -71,8 +71,8 @@ class WorkerDeaths(logging.Handler):
         pid, sig, status = m.groups()
         if int(pid) in self.over_memory:
             end = (f"used more than {self.over_memory[int(pid)]} of its memory limit and was ended by its "
-                   "nanny (the embedded cluster divides this machine's memory among its workers): fewer "
-                   "workers, or fewer particles per run")
+                   "nanny (the embedded cluster divides the machine's memory, or its batch job's, among its "
+                   "workers): fewer workers, or fewer particles per run")
         elif sig is not None:
             end = _signal_text(int(sig))
         elif status is not None:

@@ -71,8 +71,9 @@ import dask
 from distributed import Client, LocalCluster, wait
 from distributed.core import Status
 from distributed.diagnostics.plugin import WorkerPlugin
+from distributed.system import MEMORY_LIMIT
 
-from taisph import __version__, caches, runtime
+from taisph import __version__, caches, memory, runtime
 from taisph.errors import ConfigError, SchedulerLost, TaisphError, one_line
 from taisph.parallel.deaths import WorkerDeaths, why_failed
 
@@ -258,12 +259,22 @@ class Engine:
         with dask.config.set({"distributed.scheduler.allowed-failures": self.retries}), _sigint_ignored():
             self.cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1, processes=True,
                                         host=self.host, silence_logs=logging.ERROR,
+                                        memory_limit=self._worker_memory(),
                                         # without the dashboard the scheduler's HTTP server (health, metrics)
                                         # still starts: on a free port of the same host, not on *:8787
                                         dashboard_address=self.dashboard_address if serve else f"{self.host}:0")
             self.client = Client(self.cluster)
             self.client.register_plugin(IgnoreInterrupt(), name=IgnoreInterrupt.name)
             self.client.register_plugin(QuietWorkerLog(), name=QuietWorkerLog.name)
+
+    def _worker_memory(self) -> int | str:
+        """Each worker's share of the memory: Dask's own ("auto", the machine's memory or its container's)
+        knows nothing of a batch job's limit (Slurm's ``--mem``: a nested control group, :mod:`taisph.memory`),
+        so the nannies' memory monitor, which ends a worker before the kernel kills it, did not act in a job."""
+        budget = memory.limit()
+        if budget is None:
+            return "auto"
+        return max(min(budget.bytes, MEMORY_LIMIT) // self.workers, 1)
 
     def _connect(self, address: str) -> None:
         if not isinstance(address, str) or not address.strip():
