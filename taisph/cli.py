@@ -71,7 +71,7 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--out", help="run directory (default runs/<simulation.name>)")
     r.add_argument("--resume", metavar="RUN_DIR", help="continue the run in RUN_DIR from its checkpoint")
     r.add_argument("--arch", choices=["cpu", "gpu", "cuda", "vulkan", "metal"], help="Taichi backend")
-    r.add_argument("--threads", type=int, help="CPU threads, >= 1 (default: all cores)")
+    r.add_argument("--threads", type=int, help="CPU threads, >= 1 (default: every core this process may use)")
     r.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override a scenario key, e.g. --set setup.spacing=0.2 (repeatable); with --resume "
                         "only simulation.end_time, simulation.output_interval, simulation.max_steps, "
@@ -145,7 +145,7 @@ def _add_pipeline_parsers(sub) -> None:
     q.add_argument("--redo", action="append", default=[], metavar="STAGE",
                    choices=["sph", "fragments", "nbody"], help="recompute this stage and the later ones")
     q.add_argument("--arch", choices=["cpu", "gpu", "cuda", "vulkan", "metal"], help="Taichi backend")
-    q.add_argument("--threads", type=int, help="CPU threads, >= 1 (default: all cores)")
+    q.add_argument("--threads", type=int, help="CPU threads, >= 1 (default: every core this process may use)")
     q.add_argument("--quiet", action="store_true", help="no progress display")
 
     g = sub.add_parser("plot", help="PNG plots of a run directory (or of a sweep directory) into DIR/plots/")

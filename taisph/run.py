@@ -38,7 +38,7 @@ import tomli_w
 from rich.console import Console
 from rich.live import Live
 
-from taisph import interrupts, memory
+from taisph import interrupts, resources
 from taisph.config import Scenario, load_scenario, scenario_to_toml
 from taisph.config.loader import apply_overrides, parse_value, read_toml, validate_scenario
 from taisph.errors import ConfigError, RunDirError, StateError, WriteError
@@ -183,9 +183,9 @@ def _planet_count(scenario: Scenario, b) -> int:
 
 
 def available_memory() -> int | None:
-    """Bytes of memory available to a new allocation, the job's memory limit included (:mod:`taisph.memory`),
+    """Bytes of memory available to a new allocation, the job's memory limit included (:mod:`taisph.resources`),
     or None where unknown."""
-    free = memory.available()
+    free = resources.memory_available()
     return None if free is None else free.bytes
 
 
@@ -202,7 +202,7 @@ def check_size(scenario: Scenario, source: str | None = None,
         raise ConfigError(source, spacing_key, _spacing_of(scenario, key),
                           f"gives about {est.n:.3g} particles ({key}: {biggest:.3g}), ~{gib:.3g} GiB; the "
                           f"limit is {max_particles:.3g} (raise it with --max-particles)")
-    avail = memory.available()
+    avail = resources.memory_available()
     if avail is not None and est.bytes > avail.bytes:
         raise ConfigError(source, spacing_key, _spacing_of(scenario, key),
                           f"gives about {est.n:.3g} particles x {est.bytes_per_particle} bytes = {gib:.3g} GiB, "

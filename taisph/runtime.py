@@ -10,14 +10,13 @@ from __future__ import annotations
 
 import contextlib
 import io
-import os
 import subprocess
 import sys
 from dataclasses import dataclass
 
 import taichi as ti
 
-from taisph import caches, launch, taichi_frontend
+from taisph import caches, launch, resources, taichi_frontend
 from taisph.errors import TaisphError
 
 ARCHS = ("cpu", "gpu", "cuda", "vulkan", "metal")
@@ -43,7 +42,7 @@ class Runtime:
         return np.float64 if self.precision == "f64" else np.float32
 
     def describe(self) -> str:
-        t = f", {self.threads} threads" if self.threads else ""
+        t = f", {self.threads} thread{'s' if self.threads != 1 else ''}" if self.threads else ""
         version = ".".join(str(x) for x in ti.__version__)
         return f"taichi {version} on {self.backend} ({self.precision}{t})"
 
@@ -109,7 +108,9 @@ def init(arch: str = "cpu", precision: str = "f64", threads: int | None = None,
     ``arch="gpu"`` takes the first GPU backend that starts (CUDA, Vulkan, Metal; probed in a child
     process, :func:`resolve_arch`) and falls back to the CPU with one line on stderr if there is none;
     ``arch="cuda"`` (or vulkan, metal) raises :class:`TaisphError` if that backend does not start.
-    ``threads`` sets the CPU thread count (default: all cores; must be >= 1).
+    ``threads`` sets the CPU thread count (default: every core this process may use,
+    :func:`taisph.resources.usable_cores`;
+    must be >= 1).
     """
     global _current
     if arch not in ARCHS:
@@ -136,8 +137,11 @@ def init(arch: str = "cpu", precision: str = "f64", threads: int | None = None,
     kwargs = dict(arch=ti_arch, default_fp=ti.f64 if precision == "f64" else ti.f32,
                   default_ip=ti.i32, debug=debug, offline_cache=offline_cache,
                   log_level=ti.WARN)
+    threads_used = None
     if threads:
         kwargs["cpu_max_num_threads"] = int(threads)
+    elif ti_arch == ti.cpu:
+        kwargs["cpu_max_num_threads"] = threads_used = resources.usable_cores()
     # ti.init prints "[Taichi] Starting on arch=x64" on stdout, a command's result (taisph/__init__.py): the
     # commands name the backend on stderr themselves (Runtime.describe), so the line is dropped
     with contextlib.redirect_stdout(io.StringIO()):
@@ -146,7 +150,7 @@ def init(arch: str = "cpu", precision: str = "f64", threads: int | None = None,
     taichi_frontend.install()  # position strings formatted once (taisph.taichi_frontend), the same IR
     backend = str(ti.lang.impl.current_cfg().arch).split(".")[-1]
     _current = Runtime(arch=arch, backend=backend, precision=precision,
-                       threads=threads or (os.cpu_count() if backend in ("x64", "arm64") else None))
+                       threads=threads or (threads_used if backend in ("x64", "arm64") else None))
     return _current
 
 

@@ -16,12 +16,12 @@ from __future__ import annotations
 
 import argparse
 import functools
-import os
 import time
 from pathlib import Path
 
 from rich.table import Table
 
+from taisph import resources
 from taisph.errors import ConfigError, RunDirError, SchedulerLost, WriteError
 from taisph.evolve.system import OUTCOME_MODELS, SPH_ISOLATIONS, load_evolve_system
 from taisph.interrupts import stopped, terminate_as_interrupt
@@ -102,7 +102,7 @@ def engine_shape(workers: int | None, threads: int | None, sph_systems: int, ext
     cores, two realisations on one core each); an external scheduler's workers get 1 thread each
     (one GPU or core per worker, as dask-jobqueue starts them).
     """
-    cores = cores or os.cpu_count() or 1
+    cores = cores or resources.usable_cores()
     if workers is None:
         fit = cores // threads if threads else cores      # workers that the cores hold at the asked threads
         workers = max(1, min(sph_systems, fit))    # (an external scheduler's own workers: not started here)

@@ -73,7 +73,7 @@ from distributed.core import Status
 from distributed.diagnostics.plugin import WorkerPlugin
 from distributed.system import MEMORY_LIMIT
 
-from taisph import __version__, caches, memory, runtime
+from taisph import __version__, caches, resources, runtime
 from taisph.errors import ConfigError, SchedulerLost, TaisphError, one_line
 from taisph.parallel.deaths import WorkerDeaths, why_failed
 
@@ -269,9 +269,9 @@ class Engine:
 
     def _worker_memory(self) -> int | str:
         """Each worker's share of the memory: Dask's own ("auto", the machine's memory or its container's)
-        knows nothing of a batch job's limit (Slurm's ``--mem``: a nested control group, :mod:`taisph.memory`),
+        knows nothing of a batch job's limit (Slurm's ``--mem``: a nested control group, :mod:`taisph.resources`),
         so the nannies' memory monitor, which ends a worker before the kernel kills it, did not act in a job."""
-        budget = memory.limit()
+        budget = resources.memory_limit()
         if budget is None:
             return "auto"
         return max(min(budget.bytes, MEMORY_LIMIT) // self.workers, 1)

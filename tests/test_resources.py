@@ -1,4 +1,4 @@
-"""The memory a run may use includes its batch job's limit (taisph.memory).
+"""The memory a run may use includes its batch job's limit (taisph.resources).
 
 Measured on 495fb9e in a cgroup v1 limited to 1 GiB on a machine with 23 GiB available: a run estimated at
 2.5 GiB passed the size check and was killed by the out-of-memory killer during its set-up, exit 137 and no
@@ -19,7 +19,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from taisph import memory
+from taisph import resources
 
 ROOT = Path(__file__).resolve().parent.parent
 GIB = 2**30
@@ -51,8 +51,8 @@ def _group(d: Path, version: int, limit: int | None, usage: int, inactive: int =
 
 def test_no_control_group_gives_the_machines_figures(tmp_path) -> None:
     _machine(tmp_path)
-    assert memory.available(tmp_path) == memory.Memory(200 * GIB, "of memory available on this machine")
-    assert memory.limit(tmp_path).bytes == 256 * GIB
+    assert resources.memory_available(tmp_path) == resources.Memory(200 * GIB, "of memory available on this machine")
+    assert resources.memory_limit(tmp_path).bytes == 256 * GIB
 
 
 def test_a_slurm_job_on_cgroup_v1(tmp_path) -> None:
@@ -64,9 +64,9 @@ def test_a_slurm_job_on_cgroup_v1(tmp_path) -> None:
     _group(top / "slurm/uid_1000", 1, None, 10 * GIB)
     _group(top / "slurm/uid_1000/job_4242", 1, 4 * GIB, 3 * GIB, inactive=GIB)   # --mem=4G, 2 GiB in use
     _group(top / job.lstrip("/"), 1, None, 3 * GIB)
-    got = memory.available(tmp_path)
+    got = resources.memory_available(tmp_path)
     assert got.bytes == 2 * GIB and "job_4242 (cgroup v1)" in got.source and got.source.startswith("that the limit")
-    assert memory.limit(tmp_path).bytes == 4 * GIB
+    assert resources.memory_limit(tmp_path).bytes == 4 * GIB
 
 
 def test_a_job_on_cgroup_v2_and_the_tighter_of_two_limits(tmp_path) -> None:
@@ -78,27 +78,27 @@ def test_a_job_on_cgroup_v2_and_the_tighter_of_two_limits(tmp_path) -> None:
         _group(top.joinpath(*parts[:i]), 2, None, GIB)
     _group(top / "system.slice/slurmstepd.scope/job_7", 2, 8 * GIB, 7 * GIB)          # 1 GiB left
     _group(top / "system.slice/slurmstepd.scope/job_7/step_batch", 2, 6 * GIB, GIB)   # 5 GiB left
-    got = memory.available(tmp_path)
+    got = resources.memory_available(tmp_path)
     assert got.bytes == GIB and got.source.endswith("job_7 (cgroup v2) leaves")
-    assert memory.limit(tmp_path).bytes == 6 * GIB
+    assert resources.memory_limit(tmp_path).bytes == 6 * GIB
 
 
 def test_a_container_sees_its_own_group_at_the_mounts_root(tmp_path) -> None:
     """A cgroup namespace shows the host's path in /proc/self/cgroup, which does not exist in the mount."""
     _machine(tmp_path, cgroup="0::/docker/0123abcd\n", mounts=V2_MOUNTS)
     _group(tmp_path / "sys/fs/cgroup", 2, 2 * GIB, GIB // 2)
-    assert memory.available(tmp_path).bytes == GIB + GIB // 2
+    assert resources.memory_available(tmp_path).bytes == GIB + GIB // 2
     _machine(tmp_path, cgroup="4:memory:/docker/0123abcd\n", mounts=V1_MOUNTS)
     _group(tmp_path / "sys/fs/cgroup/memory", 1, 3 * GIB, GIB)
-    assert memory.available(tmp_path).bytes == 2 * GIB
+    assert resources.memory_available(tmp_path).bytes == 2 * GIB
 
 
 def test_unreadable_or_odd_files_fall_back_to_the_machine(tmp_path) -> None:
     _machine(tmp_path, cgroup="garbage\n4:memory\n", mounts="nonsense line\n" + V1_MOUNTS)
     (tmp_path / "sys/fs/cgroup/memory").mkdir(parents=True)
     (tmp_path / "sys/fs/cgroup/memory/memory.limit_in_bytes").write_text("not a number")
-    assert memory.available(tmp_path).bytes == 200 * GIB
-    assert memory.available(tmp_path / "nothing") is None
+    assert resources.memory_available(tmp_path).bytes == 200 * GIB
+    assert resources.memory_available(tmp_path / "nothing") is None
 
 
 @settings(max_examples=60, deadline=None)
@@ -124,7 +124,7 @@ def test_the_smallest_room_left_anywhere_up_the_tree_binds(nest, version, machin
             _group(top.joinpath(*names[: i + 1]), version, limit, usage, inactive)
             if limit is not None:
                 expect = min(expect, max(limit - max(usage - inactive, 0), 0))
-        assert memory.available(root).bytes == expect
+        assert resources.memory_available(root).bytes == expect
 
 
 def _can_make_a_memory_cgroup() -> bool:
@@ -151,7 +151,19 @@ def test_a_run_too_big_for_its_cgroup_is_refused_in_one_line(tmp_path) -> None:
 def test_the_embedded_workers_share_the_jobs_limit(monkeypatch) -> None:
     from taisph.parallel import engine
 
-    monkeypatch.setattr(memory, "limit", lambda: memory.Memory(4 * GIB, "of the limit of ..."))
+    monkeypatch.setattr(resources, "memory_limit", lambda: resources.Memory(4 * GIB, "of the limit of ..."))
     assert engine.Engine(workers=2)._worker_memory() == 2 * GIB   # Dask's "auto" gave each the machine's half
-    monkeypatch.setattr(memory, "limit", lambda: None)
+    monkeypatch.setattr(resources, "memory_limit", lambda: None)
     assert engine.Engine(workers=2)._worker_memory() == "auto"
+
+
+@pytest.mark.skipif(not hasattr(os, "sched_setaffinity"), reason="no CPU affinity on this platform")
+def test_taichi_takes_the_cores_the_process_may_use() -> None:
+    """Taichi's default is the machine's core count, whatever the affinity (Slurm's --cpus-per-task)."""
+    probe = ("from taisph import runtime; from taisph.evolve.cli import engine_shape; "
+             "print(runtime.init().threads, engine_shape(None, None, 4, False), runtime.current().describe())")
+    done = subprocess.run([sys.executable, "-c", probe], preexec_fn=lambda: os.sched_setaffinity(0, {min(
+        os.sched_getaffinity(0))}), capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    # the loop's embedded cluster too: one worker of one thread, not 2 x 1 on the one core
+    assert done.stdout.startswith("1 (1, 1) ") and done.stdout.rstrip().endswith("(f64, 1 thread)"), done.stdout

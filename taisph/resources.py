@@ -1,4 +1,4 @@
-"""Memory a run may use: the machine's, and the limit of the job it runs in.
+"""What a run may use of its machine: memory and cores, the limits of the batch job it runs in included.
 
 A batch job gets a share of its node: Slurm's ``--mem=4G`` on a node of 256 GB, a Kubernetes pod's limit, a
 Docker container's ``--memory``.  Linux enforces it through the job's memory control group (cgroup v1 or v2),
@@ -9,9 +9,10 @@ the kernel's out-of-memory killer during its set-up, exit 137, without a word.  
 workers of an embedded cluster (``distributed.system.MEMORY_LIMIT``) reads only the control group at the
 root of the cgroup file system, a container's, not the nested one a batch system creates for each job.
 
-:func:`available` is the smallest of ``MemAvailable`` and, for the process's own control group and each
+:func:`memory_available` is the smallest of ``MemAvailable`` and, for the process's own control group and each
 of its ancestors, its limit less its working set (usage less the inactive file cache, which the kernel
-reclaims before it kills: the working set as ``kubectl top`` and ``docker stats`` count it).  :func:`limit`
+reclaims before it kills: the working set as ``kubectl top`` and ``docker stats`` count it).
+:func:`memory_limit`
 is the smallest of the machine's memory and the limits themselves.  Linux only; elsewhere the machine's
 figures (``sysconf``) or ``None``.
 
@@ -149,7 +150,7 @@ def _smallest(machine: Memory | None, groups: list[Memory]) -> Memory | None:
     return min(found, key=lambda m: m.bytes) if found else None
 
 
-def available(root: Path = Path("/")) -> Memory | None:
+def memory_available(root: Path = Path("/")) -> Memory | None:
     """Bytes a new allocation may take before the kernel refuses it or kills the process (module doc)."""
     free = _meminfo(root, "MemAvailable")
     if free is None and root == Path("/"):
@@ -164,7 +165,7 @@ def available(root: Path = Path("/")) -> Memory | None:
     return _smallest(machine, groups)
 
 
-def limit(root: Path = Path("/")) -> Memory | None:
+def memory_limit(root: Path = Path("/")) -> Memory | None:
     """The most memory this process may ever hold: the machine's, or a control group's limit if smaller."""
     total = _meminfo(root, "MemTotal")
     if total is None and root == Path("/"):
@@ -179,4 +180,15 @@ def limit(root: Path = Path("/")) -> Memory | None:
     return _smallest(machine, groups)
 
 
-__all__ = ["Memory", "NO_LIMIT", "available", "limit"]
+def usable_cores() -> int:
+    """The CPUs this process may run on: its affinity (Slurm's ``--cpus-per-task``, ``taskset``, ``numactl``)
+    and its control group's CPU quota (a container's ``--cpus``), which ``os.cpu_count()`` ignores (Dask's
+    ``dask.system.cpu_count``).  Taichi's own default is the machine's count: on a node of 128 cores with 2
+    of them given to the job, 128 threads would share 2 cores (measured here with ``taskset -c 0``: the
+    rubber rings at 2.6e5 particle-steps/s on 2 threads against 2.75e5 on 1, and "2 threads" reported)."""
+    import dask.system
+
+    return max(1, dask.system.cpu_count())
+
+
+__all__ = ["Memory", "NO_LIMIT", "memory_available", "memory_limit", "usable_cores"]
