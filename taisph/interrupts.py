@@ -68,13 +68,25 @@ class StartupInterrupts:
 startup = StartupInterrupts()
 
 
+#: the stop signals besides SIGINT, where the platform has them (:func:`stop_signals`)
+STOP_SIGNALS = ("SIGTERM", "SIGHUP", "SIGUSR1", "SIGUSR2", "SIGXCPU")
+
+
 def stop_signals() -> tuple[int, ...]:
-    """The signals that stop a command as Ctrl-C does: SIGTERM (a batch scheduler's time limit, ``kill``) and
-    SIGHUP (the terminal hung up: an ssh connection dropped, the window closed), each unless this process
-    was started with it ignored (``nohup`` ignores SIGHUP so that the command runs on: it must).  Before,
-    SIGHUP killed a run on the spot, and everything since its last checkpoint (up to ``checkpoint_wall``,
+    """The signals that stop a command as Ctrl-C does, each unless this process was started with it ignored
+    (``nohup`` ignores SIGHUP so that the command runs on: it must):
+
+    - SIGTERM: a batch scheduler's time limit, ``kill``;
+    - SIGHUP: the terminal hung up (an ssh connection dropped, the window closed);
+    - SIGUSR1, SIGUSR2: the warning a batch job asks for before its time limit (Slurm's
+      ``--signal=USR1@120``, PBS's ``qsig``);
+    - SIGXCPU: a CPU-time limit reached (``ulimit -t``, PBS's ``cput``, LSF's ``-c``; SIGKILL follows at
+      the hard limit).
+
+    Before, SIGHUP, SIGUSR1, SIGUSR2 and SIGXCPU killed a run on the spot (exit 138 for SIGUSR1, 152 for
+    SIGXCPU, measured on 495fb9e), and everything since its last checkpoint (up to ``checkpoint_wall``,
     600 s, of work) was lost; now the run writes its checkpoint and stops as on SIGTERM."""
-    wanted = [signal.SIGTERM] + ([signal.SIGHUP] if hasattr(signal, "SIGHUP") else [])
+    wanted = [getattr(signal, name) for name in STOP_SIGNALS if hasattr(signal, name)]
     return tuple(s for s in wanted if signal.getsignal(s) is not signal.SIG_IGN)
 
 

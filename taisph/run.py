@@ -38,7 +38,7 @@ import tomli_w
 from rich.console import Console
 from rich.live import Live
 
-from taisph import interrupts, resources
+from taisph import interrupts, resources, stops
 from taisph.config import Scenario, load_scenario, scenario_to_toml
 from taisph.config.loader import apply_overrides, parse_value, read_toml, validate_scenario
 from taisph.errors import ConfigError, RunDirError, StateError, WriteError
@@ -545,7 +545,16 @@ class Runner:
         lock (:func:`taisph.io.lock.exclusive`) meanwhile: another process writing it raises
         :class:`taisph.errors.DirectoryInUse` before the first step."""
         with exclusive(self.run_dir):
-            return self._run(progress)
+            token = stops.run_begins()   # a run in a Dask task: its command's stop reaches it (taisph.stops)
+            try:
+                return self._run(progress)
+            except stops.Stopped:
+                stops.run_ends(token)
+                token = None
+                stops.hold_if_dying()
+                raise
+            finally:
+                stops.run_ends(token)
 
     def _run(self, progress: bool) -> RunSummary:
         sim = self.sim
@@ -581,7 +590,7 @@ class Runner:
             _write_failed(bad, sim)
             raise StateError(f"{exc}; the state at failure is in {bad}, the last good snapshot is "
                              f"{snapshot_path(self.run_dir, self.next_output - 1)}") from None
-        except KeyboardInterrupt:
+        except (KeyboardInterrupt, stops.Stopped):
             self._checkpoint()
             raise
         except OSError as exc:   # a full disk, a quota, a failing device: every file written so far is whole
@@ -632,6 +641,8 @@ class _DeferredStop:
     def check(self) -> None:
         if self.received is not None:
             raise KeyboardInterrupt(signal.Signals(self.received).name)
+        if stops.stop_requested():   # outside the main thread: the command or the worker process stops
+            raise stops.Stopped("the run was asked to stop; its checkpoint is written")
 
 
 def _append_resume_log(run_dir: Path, t: float, step: int, changes) -> None:

@@ -63,9 +63,13 @@ import importlib.util
 import logging
 import os
 import signal
+import sys
 import threading
+import time
+import weakref
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import CancelledError
+from multiprocessing import resource_tracker
 
 import dask
 from distributed import Client, LocalCluster, wait
@@ -73,8 +77,9 @@ from distributed.core import Status
 from distributed.diagnostics.plugin import WorkerPlugin
 from distributed.system import MEMORY_LIMIT
 
-from taisph import __version__, caches, resources, runtime
+from taisph import __version__, caches, resources, runtime, stops
 from taisph.errors import ConfigError, SchedulerLost, TaisphError, one_line
+from taisph.interrupts import stop_signals
 from taisph.parallel.deaths import WorkerDeaths, why_failed
 
 
@@ -104,7 +109,9 @@ class TaichiRuntime(WorkerPlugin):
 
 class IgnoreInterrupt(WorkerPlugin):
     """The embedded cluster's workers ignore SIGINT and SIGHUP, also a worker its nanny restarts (module doc,
-    Ctrl-C): a terminal that hangs up sends SIGHUP to the whole process group, as Ctrl-C sends SIGINT."""
+    Ctrl-C): a terminal that hangs up sends SIGHUP to the whole process group, as Ctrl-C sends SIGINT.  The
+    other stop signals (SIGTERM, SIGUSR1, SIGUSR2, SIGXCPU: a batch system signals every process of a job)
+    make the worker's runs write their checkpoints before it dies by the signal (:mod:`taisph.stops`)."""
 
     name = "taisph-ignore-sigint"
 
@@ -113,16 +120,22 @@ class IgnoreInterrupt(WorkerPlugin):
             signal.signal(signal.SIGINT, signal.SIG_IGN)
             if hasattr(signal, "SIGHUP"):
                 signal.signal(signal.SIGHUP, signal.SIG_IGN)
+            for sig in stop_signals():
+                if sig != getattr(signal, "SIGHUP", None):
+                    signal.signal(sig, stops.die_when_saved)
 
 
 class _SaidByTheCommand(logging.Filter):
-    """Drops two records of distributed's worker log that only repeat, as a page of traceback, what the
+    """Drops three records of distributed's worker log that only repeat, as a page of traceback, what the
     command says in one line or need not say: the heartbeat cut off by the worker's own close ("Failed to
-    communicate with scheduler during heartbeat", once the worker is closing), and the failed set-up of one
-    of taisph's plugins ("Worker plugin taisph-... failed to setup": the command raises that error)."""
+    communicate with scheduler during heartbeat", once the worker is closing), the failed set-up of one
+    of taisph's plugins ("Worker plugin taisph-... failed to setup": the command raises that error), and
+    the end of a run its stopping command asked to stop ("Compute Failed" with :class:`taisph.stops.Stopped`:
+    the command says that it stopped)."""
 
     HEARTBEAT = "Failed to communicate with scheduler during heartbeat"
     PLUGIN = "Worker plugin taisph-"
+    STOPPED = "Stopped("   # a run its command asked to stop (taisph.stops): "Compute Failed" and a traceback
 
     def __init__(self, worker) -> None:
         super().__init__()
@@ -131,6 +144,8 @@ class _SaidByTheCommand(logging.Filter):
     def filter(self, record: logging.LogRecord) -> bool:
         message = record.getMessage()
         if message.startswith(self.PLUGIN) and message.endswith("failed to setup"):
+            return False
+        if message.startswith("Compute Failed") and f'Exception: "{self.STOPPED}' in message:
             return False
         closing = self.worker.status in (Status.closing, Status.closing_gracefully, Status.closed)
         return not (closing and message.startswith(self.HEARTBEAT))
@@ -148,17 +163,24 @@ class QuietWorkerLog(WorkerPlugin):
 
 
 @contextlib.contextmanager
-def _sigint_ignored() -> Iterator[None]:
-    """SIGINT ignored in this process while the block starts child processes, which inherit it; a Ctrl-C in
+def _children_ignore_stops() -> Iterator[None]:
+    """SIGINT, and the stop signals that multiprocessing's resource tracker does not ignore itself (SIGHUP,
+    SIGUSR1, SIGUSR2, SIGXCPU), ignored in this process while the block starts child processes, which
+    inherit that: the workers (their plugin then sets their own handlers) and the resource tracker, started
+    here.  A batch job's SIGUSR1 to every process of the job killed the tracker, and Python printed its
+    relaunch warning and a page of ``KeyError`` tracebacks beside the command's stop line.  A signal in
     those seconds is lost (the next one stops the command)."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-    old = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    quiet = [signal.SIGINT, *(s for s in stop_signals() if s != signal.SIGTERM)]
+    old = {sig: signal.signal(sig, signal.SIG_IGN) for sig in quiet}
     try:
+        resource_tracker.ensure_running()
         yield
     finally:
-        signal.signal(signal.SIGINT, old)
+        for sig, handler in old.items():
+            signal.signal(sig, handler)
 
 
 def _check_positive_int(value, key: str) -> int:
@@ -205,6 +227,9 @@ class Engine:
         self.notes: list[str] = []
         self.lost = False   # the scheduler went away (SchedulerLost raised)
         self.deaths: WorkerDeaths | None = None   # the embedded cluster's worker ends (taisph.parallel.deaths)
+        # the tasks submitted and still held by the caller, whose runs a stop asks to stop (weak: a finished
+        # task's result is not kept alive by the engine)
+        self._submitted: weakref.WeakSet = weakref.WeakSet()
 
     # ------------------------------------------------------------------ life cycle
     def start(self) -> Engine:
@@ -256,7 +281,7 @@ class Engine:
             self.notes.append('no Dask dashboard: it needs bokeh (pip install "taisph[dashboard]")')
         self.deaths = WorkerDeaths().attach()
         caches.taichi_kernel_cache()   # its choice reaches the workers through their environment
-        with dask.config.set({"distributed.scheduler.allowed-failures": self.retries}), _sigint_ignored():
+        with dask.config.set({"distributed.scheduler.allowed-failures": self.retries}), _children_ignore_stops():
             self.cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1, processes=True,
                                         host=self.host, silence_logs=logging.ERROR,
                                         memory_limit=self._worker_memory(),
@@ -287,7 +312,48 @@ class Engine:
                                  f"cannot reach a Dask scheduler there (timeout {self.connect_timeout:g} s: "
                                  f"{reason})") from None
 
+    def stop_tasks(self, grace_s: float = stops.GRACE_S) -> None:
+        """Ask the runs of this engine's tasks to write their checkpoints and stop, on every worker, and wait
+        until they have (at most ``grace_s``): what :meth:`close` does while a command stops (module doc of
+        :mod:`taisph.stops`).  Never raises: a worker that is gone or does not answer is not waited for."""
+        client, futures = self.client, [f for f in list(self._submitted) if not f.done()]
+        if client is None or not futures or self.lost:
+            return
+        keys = [f.key for f in futures]
+
+        def ask() -> None:
+            deadline = time.monotonic() + grace_s
+            try:
+                client.cancel(futures)   # a stopped run's task raises Stopped: not to be run again (retries)
+                client.run(stops.request_stop, keys, on_error="ignore")
+                while time.monotonic() < deadline:
+                    busy = client.run(stops.runs_in_progress, keys, on_error="ignore")
+                    if not any(isinstance(n, int) and n > 0 for n in busy.values()):
+                        return
+                    time.sleep(0.2)
+            except Exception:   # noqa: BLE001 - a worker or scheduler going away: nothing more to wait for
+                return
+
+        # in a thread of its own, so that a worker that never answers holds the command at most grace_s; the
+        # embedded scheduler's "broadcast to ... failed" of a worker that died by the job's signal meanwhile
+        # (taisph.stops.die_when_saved) is not shown
+        scheduler_log = logging.getLogger("distributed.scheduler")
+        level = scheduler_log.level
+        scheduler_log.setLevel(logging.CRITICAL)
+        try:
+            waiter = threading.Thread(target=ask, name="taisph-stop-tasks", daemon=True)
+            waiter.start()
+            waiter.join(grace_s + 5.0)
+        finally:
+            scheduler_log.setLevel(level)
+
     def close(self) -> None:
+        """Close the client and the embedded cluster.  While a KeyboardInterrupt unwinds (Ctrl-C, SIGTERM,
+        SIGHUP: the command stops) the running tasks are first asked to write their checkpoints
+        (:meth:`stop_tasks`); a second interrupt skips that wait."""
+        if sys.exc_info()[0] is KeyboardInterrupt:
+            with contextlib.suppress(KeyboardInterrupt):
+                self.stop_tasks()
         if self.client is not None:
             # after SchedulerLost the client's reconnection attempt is cancelled by the close, which
             # distributed logs as a page of traceback beside taisph's one line: not shown then
@@ -342,7 +408,9 @@ class Engine:
         returns the same future).  Tasks are impure (``pure=False``): without a key every call runs.
         """
         client = self._require()
-        return client.submit(fn, *args, key=key, pure=False, retries=self.retries, **kwargs)
+        future = client.submit(fn, *args, key=key, pure=False, retries=self.retries, **kwargs)
+        self._submitted.add(future)
+        return future
 
     def wait_any(self, futures: Iterable, timeout: float | None = None) -> set:
         """The futures of ``futures`` that are finished (done, erred or cancelled).

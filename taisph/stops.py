@@ -1,0 +1,137 @@
+"""A run in a worker thread (a Dask task) asked to stop: it writes its checkpoint at the next step and ends.
+
+Python delivers signals to the main thread only, so the stop of a run in the main thread
+(:class:`taisph.run._DeferredStop`) never reached the runs of a sweep, a Q* search or the collision loop,
+which are Dask tasks in the worker processes' threads.  Measured on 495fb9e with ``taisph sweep`` of two
+points (1,125 particles each, 14 s into a 65-s run):
+
+- SIGTERM to the command alone (``kill PID``), or Ctrl-C: the command stopped, its engine closed the
+  workers, and each running point kept the checkpoint of its last output, **step 0**: all its work lost
+  (up to ``checkpoint_wall``, 600 s, or the time since the last output, in a real campaign);
+- SIGTERM to every process of the job, as Slurm sends it at the time limit (and ``kill -TERM -PGID``): the
+  same, the workers killed by the signal at once.
+
+Two ways in, one way out:
+
+* the command, stopping, asks its engine's tasks to stop (:func:`request_stop` with their keys, on every
+  worker: :meth:`taisph.parallel.Engine.close`) and waits until their runs have written their checkpoints
+  (:func:`runs_in_progress`);
+* a worker process of the embedded cluster that receives a stop signal itself (SIGTERM, SIGUSR1, ...)
+  asks all its runs to stop, and once they have written their checkpoints dies by that signal
+  (:func:`die_when_saved`), as it would have at once before.
+
+A run asked to stop raises :class:`Stopped` at its next step boundary, after its checkpoint
+(:meth:`taisph.run.Runner.run`).  A run stopped by its own process's signal then holds its thread
+(:func:`hold_if_dying`) so that the task does not end, as an error, before the process dies: to Dask
+that is a lost worker, and the task is run again elsewhere, resuming from the checkpoint.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import sys
+import threading
+import time
+from collections.abc import Iterable
+
+#: at most this long a dying worker waits for its runs' checkpoints (Slurm's KillWait: 30 s by default)
+GRACE_S = 25.0
+
+
+class Stopped(Exception):
+    """A run outside the main thread was asked to stop; its checkpoint is written (module doc)."""
+
+
+_lock = threading.Condition()
+_all: int | None = None            # the signal that asked every run of this process to stop
+_keys: set[str] = set()            # the Dask tasks asked to stop by their command
+_runs: dict[int, str | None] = {}  # thread ident -> the Dask task key of the run in that thread
+
+
+def _task_key() -> str | None:
+    """The key of the Dask task this thread runs, None outside one (distributed's ``thread_state``)."""
+    worker = sys.modules.get("distributed.worker")
+    return getattr(getattr(worker, "thread_state", None), "key", None) if worker is not None else None
+
+
+def request_stop(keys: Iterable[str] | None = None) -> int:
+    """Ask the runs of the tasks ``keys`` to stop (``None``: every run of this process, for a signal: see
+    :func:`die_when_saved`); returns how many of the runs in progress that asks."""
+    with _lock:
+        if keys is None:
+            return len(_runs)
+        running = set(keys) & set(_runs.values())   # only runs that are on: a key kept would stop a later task
+        _keys.update(running)
+        return len(running)
+
+
+def stop_requested() -> bool:
+    """Whether the run in this thread is asked to stop (a request for its task is taken once)."""
+    with _lock:
+        if _all is not None:
+            return True
+        key = _runs.get(threading.get_ident())
+        if key is not None and key in _keys:
+            _keys.discard(key)
+            return True
+    return False
+
+
+def run_begins() -> int | None:
+    """A run starts in this thread (outside the main thread; None in it, where signals reach the run)."""
+    if threading.current_thread() is threading.main_thread():
+        return None
+    ident = threading.get_ident()
+    with _lock:
+        _runs[ident] = _task_key()
+    return ident
+
+
+def run_ends(token: int | None) -> None:
+    """The run of :func:`run_begins` is over: its checkpoint, if it stopped, is written."""
+    if token is None:
+        return
+    with _lock:
+        _runs.pop(token, None)
+        _lock.notify_all()
+
+
+def runs_in_progress(keys: Iterable[str] | None = None) -> int:
+    """Runs in progress in this process (of the tasks ``keys`` only, if given)."""
+    with _lock:
+        if keys is None:
+            return len(_runs)
+        keys = set(keys)
+        return sum(k in keys for k in _runs.values())
+
+
+def hold_if_dying() -> None:
+    """In a process that a signal asked to stop, hold this thread until the process dies (module doc)."""
+    if _all is not None:
+        while True:
+            time.sleep(3600)
+
+
+def _die(signum: int) -> None:
+    deadline = time.monotonic() + GRACE_S
+    with _lock:
+        while _runs and time.monotonic() < deadline:
+            _lock.wait(0.2)
+    os.kill(os.getpid(), signum)   # its default action again (die_when_saved): the process dies by it
+
+
+def die_when_saved(signum: int, frame=None) -> None:
+    """A signal handler: every run of this process stops at its next step and writes its checkpoint; then
+    (at most :data:`GRACE_S` later) the process dies by ``signum``, as it would have without the handler."""
+    global _all
+    signal.signal(signum, signal.SIG_DFL)   # here, in the main thread (a second one acts at once)
+    with _lock:
+        first = _all is None
+        _all = signum
+    if first:
+        threading.Thread(target=_die, args=(signum,), name="taisph-stop", daemon=True).start()
+
+
+__all__ = ["GRACE_S", "Stopped", "die_when_saved", "hold_if_dying", "request_stop", "run_begins", "run_ends",
+           "runs_in_progress", "stop_requested"]
