@@ -182,13 +182,6 @@ def _planet_count(scenario: Scenario, b) -> int:
     return max(int(min(mass / pm, 1e300)), 1)
 
 
-def available_memory() -> int | None:
-    """Bytes of memory available to a new allocation, the job's memory limit included (:mod:`taisph.resources`),
-    or None where unknown."""
-    free = resources.memory_available()
-    return None if free is None else free.bytes
-
-
 def check_size(scenario: Scenario, source: str | None = None,
                max_particles: int | None = DEFAULT_MAX_PARTICLES) -> SizeEstimate:
     """Refuse a scenario whose particle count exceeds ``max_particles`` or whose estimated memory exceeds

@@ -176,7 +176,8 @@ def _children_ignore_stops() -> Iterator[None]:
     quiet = [signal.SIGINT, *(s for s in stop_signals() if s != signal.SIGTERM)]
     old = {sig: signal.signal(sig, signal.SIG_IGN) for sig in quiet}
     try:
-        resource_tracker.ensure_running()
+        if os.name == "posix":
+            resource_tracker.ensure_running()
         yield
     finally:
         for sig, handler in old.items():
