@@ -145,39 +145,34 @@ def _sysconf(name: str) -> int | None:
         return None
 
 
-def _smallest(machine: Memory | None, groups: list[Memory]) -> Memory | None:
-    found = [m for m in [machine, *groups] if m is not None]
+def _least(root: Path, key: str, pages: str, machine: str, of_group) -> Memory | None:
+    """The least of the machine's figure (``/proc/meminfo``'s ``key``, else ``sysconf(pages)``) and
+    ``of_group(limit, working set, group)`` for each control group with a limit."""
+    figure = _meminfo(root, key)
+    if figure is None and root == Path("/"):
+        figure = _sysconf(pages)
+    found = [Memory(figure, machine)] if figure is not None else []
+    for g in _groups(root):
+        limit_and_use = _limit_and_use(g)
+        if limit_and_use is not None:
+            found.append(of_group(*limit_and_use, g))
     return min(found, key=lambda m: m.bytes) if found else None
+
+
+def _named(g: _Group) -> str:
+    return f"this job's memory control group {g.path} (cgroup v{g.version})"
 
 
 def memory_available(root: Path = Path("/")) -> Memory | None:
     """Bytes a new allocation may take before the kernel refuses it or kills the process (module doc)."""
-    free = _meminfo(root, "MemAvailable")
-    if free is None and root == Path("/"):
-        free = _sysconf("SC_AVPHYS_PAGES")
-    machine = Memory(free, "of memory available on this machine") if free is not None else None
-    groups = []
-    for g in _groups(root):
-        lu = _limit_and_use(g)
-        if lu is not None:
-            groups.append(Memory(max(lu[0] - lu[1], 0), f"that the limit of this job's memory control group "
-                                 f"{g.path} (cgroup v{g.version}) leaves"))
-    return _smallest(machine, groups)
+    return _least(root, "MemAvailable", "SC_AVPHYS_PAGES", "of memory available on this machine",
+                  lambda limit, used, g: Memory(max(limit - used, 0), f"that the limit of {_named(g)} leaves"))
 
 
 def memory_limit(root: Path = Path("/")) -> Memory | None:
     """The most memory this process may ever hold: the machine's, or a control group's limit if smaller."""
-    total = _meminfo(root, "MemTotal")
-    if total is None and root == Path("/"):
-        total = _sysconf("SC_PHYS_PAGES")
-    machine = Memory(total, "of this machine's memory") if total is not None else None
-    groups = []
-    for g in _groups(root):
-        lu = _limit_and_use(g)
-        if lu is not None:
-            groups.append(Memory(lu[0], f"of the limit of this job's memory control group {g.path} "
-                                 f"(cgroup v{g.version})"))
-    return _smallest(machine, groups)
+    return _least(root, "MemTotal", "SC_PHYS_PAGES", "of this machine's memory",
+                  lambda limit, used, g: Memory(limit, f"of the limit of {_named(g)}"))
 
 
 def usable_cores() -> int:
