@@ -55,12 +55,10 @@ def _task_key() -> str | None:
     return getattr(getattr(worker, "thread_state", None), "key", None) if worker is not None else None
 
 
-def request_stop(keys: Iterable[str] | None = None) -> int:
-    """Ask the runs of the tasks ``keys`` to stop (``None``: every run of this process, for a signal: see
-    :func:`die_when_saved`); returns how many of the runs in progress that asks."""
+def request_stop(keys: Iterable[str]) -> int:
+    """Ask the runs of the Dask tasks ``keys`` to stop (a signal asks every run: :func:`die_when_saved`);
+    returns how many of the runs in progress that asks."""
     with _lock:
-        if keys is None:
-            return len(_runs)
         running = set(keys) & set(_runs.values())   # only runs that are on: a key kept would stop a later task
         _keys.update(running)
         return len(running)

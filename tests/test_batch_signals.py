@@ -78,3 +78,34 @@ def test_a_stopped_sweep_keeps_the_work_of_its_running_points(tmp_path, sig, who
     assert "Traceback" not in err and "ERROR" not in err and "Error" not in err, err   # the stop line alone
     for p in points:
         assert _step(p) > 0, p   # it was step 0: the running points' work lost
+
+
+def test_the_loops_child_process_collision_stops_with_its_command(tmp_path) -> None:
+    """``--sph-isolation process``: the collision runs in a child process of the worker.  Before, after a
+    SIGTERM to the command (``kill PID``) the command stopped and its workers were closed, but the child ran
+    its collision to the end, an orphan."""
+    import psutil
+
+    out = tmp_path / "E"
+    proc = subprocess.Popen([sys.executable, "-m", "taisph", "evolve", str(ROOT / "scenarios" / "evolve_embryos.toml"),
+                             "--out", str(out), "--no-compare", "--years", "400", "--sph-isolation", "process",
+                             "--quiet"], cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True, preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    t0 = time.time()
+    while not list(out.glob("collisions/*/run/checkpoint.h5")):
+        if proc.poll() is not None:
+            raise AssertionError(f"the loop ended first: {proc.communicate()}")
+        assert time.time() - t0 < 300, "no collision started within 300 s"
+        time.sleep(0.2)
+    started = [c.parent for c in out.glob("collisions/*/run/checkpoint.h5")]
+    time.sleep(3.0)
+    proc.send_signal(signal.SIGTERM)   # the command alone: the child hears nothing of it
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert err.splitlines()[-1].startswith("taisph: stopped: "), err
+    children = [p for p in psutil.process_iter(["cmdline"])
+                if "taisph.evolve.sph_task" in " ".join(p.info["cmdline"] or []) and str(out) in
+                " ".join(p.info["cmdline"] or [])]
+    assert not children, [p.info["cmdline"] for p in children]
+    for run in started:
+        assert _step(run) > 0, run   # the child wrote its checkpoint where it stopped

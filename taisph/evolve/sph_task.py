@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import json
 import logging
+import signal
 import subprocess
 import sys
 import tempfile
@@ -34,6 +35,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 import taisph.runtime as runtime
+from taisph import stops
 from taisph.errors import ConfigError, TaisphError, WriteError, one_line
 from taisph.evolve.loop import TASK_FAILED
 from taisph.io.atomic import atomic_write_text
@@ -41,6 +43,29 @@ from taisph.parallel import resolve_sph
 
 log = logging.getLogger(__name__)
 ERROR_PREFIX = "taisph: error: "
+
+
+def _child_run(proc: subprocess.Popen) -> tuple[bool, str, str]:
+    """Wait for the child's collision, reading its output meanwhile; when this task is asked to stop
+    (:mod:`taisph.stops`), SIGTERM makes the child write its checkpoint and stop, as any run does.  Before,
+    the child ran its collision to the end after its command had stopped (it inherits the worker's ignored
+    SIGINT).  Returns whether the stop was asked, and the child's stdout and stderr."""
+    token, asked = stops.run_begins(), False
+    try:
+        while True:
+            try:
+                out, err = proc.communicate(timeout=0.2)
+                return asked, out, err
+            except subprocess.TimeoutExpired:
+                if not asked and stops.stop_requested():
+                    asked = True
+                    proc.send_signal(signal.SIGTERM)
+    except BaseException:
+        proc.kill()
+        proc.wait()
+        raise
+    finally:
+        stops.run_ends(token)
 
 
 def resolve_sph_in_process(collision: dict, collisions_dir: str, settings: dict, arch: str = "cpu",
@@ -51,10 +76,15 @@ def resolve_sph_in_process(collision: dict, collisions_dir: str, settings: dict,
         c_path, s_path, o_path = Path(tmp) / "collision.json", Path(tmp) / "settings.json", Path(tmp) / "out.json"
         c_path.write_text(json.dumps(collision))
         s_path.write_text(json.dumps(settings))
-        proc = subprocess.run([sys.executable, "-m", "taisph.evolve.sph_task", str(c_path), str(collisions_dir),
-                               str(s_path), str(o_path), arch, str(threads)], capture_output=True, text=True)
+        proc = subprocess.Popen([sys.executable, "-m", "taisph.evolve.sph_task", str(c_path), str(collisions_dir),
+                                 str(s_path), str(o_path), arch, str(threads)], stdout=subprocess.PIPE,
+                                stderr=subprocess.PIPE, text=True)
+        asked, out, err = _child_run(proc)
+        if asked and (proc.returncode != 0 or not o_path.exists()):   # it wrote its checkpoint and stopped
+            stops.hold_if_dying()
+            raise stops.Stopped(f"SPH collision {collision.get('id')} was asked to stop; its checkpoint is written")
         if proc.returncode != 0 or not o_path.exists():
-            lines = (proc.stderr or proc.stdout).strip().splitlines()
+            lines = (err or out).strip().splitlines()
             if proc.returncode == 2 and lines and lines[-1].startswith(ERROR_PREFIX):   # main's one line
                 raise TaisphError(lines[-1][len(ERROR_PREFIX):])
             tail = "\n".join(lines[-5:])
@@ -78,6 +108,8 @@ def resolve_sph_in_worker(collision: dict, collisions_dir: str, settings: dict, 
     try:
         return resolve_sph(collision, collisions_dir, settings)
     except (ConfigError, WriteError):   # the input or the file system: a child process would fail the same way
+        raise
+    except stops.Stopped:   # its command or its worker stops: the checkpoint is written, nothing to run again
         raise
     except Exception as exc:  # noqa: BLE001 - any failure in the shared runtime: once more in a fresh process
         log.warning("SPH collision %s failed in the worker (%s: %s); running it in a child process",
@@ -106,6 +138,8 @@ def main(argv: list[str]) -> int:
     except TaisphError as exc:   # one line for the parent (resolve_sph_in_process), as the CLI writes it
         print(ERROR_PREFIX + one_line(exc), file=sys.stderr)
         return 2
+    except KeyboardInterrupt:    # SIGTERM from the parent (_child_run): the checkpoint is written
+        return 130
     atomic_write_text(o_path, json.dumps(outcome))
     return 0
 
