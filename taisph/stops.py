@@ -14,8 +14,8 @@ points (1,125 particles each, 14 s into a 65-s run):
 Two ways in, one way out:
 
 * the command, stopping, asks its engine's tasks to stop (:func:`request_stop` with their keys, on every
-  worker: :meth:`taisph.parallel.Engine.close`) and waits until their runs have written their checkpoints
-  (:func:`runs_in_progress`);
+  worker: :meth:`taisph.parallel.Engine.close`), again every 0.2 s until none of their runs is left, so that
+  their checkpoints are written;
 * a worker process of the embedded cluster that receives a stop signal itself (SIGTERM, SIGUSR1, ...)
   asks all its runs to stop, and once they have written their checkpoints dies by that signal
   (:func:`die_when_saved`), as it would have at once before.
@@ -57,7 +57,7 @@ def _task_key() -> str | None:
 
 def request_stop(keys: Iterable[str]) -> int:
     """Ask the runs of the Dask tasks ``keys`` to stop (a signal asks every run: :func:`die_when_saved`);
-    returns how many of the runs in progress that asks."""
+    returns how many of those runs are in progress, asked now or before and not yet saved."""
     with _lock:
         running = set(keys) & set(_runs.values())   # only runs that are on: a key kept would stop a later task
         _keys.update(running)
@@ -91,17 +91,8 @@ def run_ends(token: int | None) -> None:
     if token is None:
         return
     with _lock:
-        _runs.pop(token, None)
+        _keys.discard(_runs.pop(token, None))   # a request for it, asked again while it saved, ends with it
         _lock.notify_all()
-
-
-def runs_in_progress(keys: Iterable[str] | None = None) -> int:
-    """Runs in progress in this process (of the tasks ``keys`` only, if given)."""
-    with _lock:
-        if keys is None:
-            return len(_runs)
-        keys = set(keys)
-        return sum(k in keys for k in _runs.values())
 
 
 def hold_if_dying() -> None:
@@ -132,4 +123,4 @@ def die_when_saved(signum: int, frame=None) -> None:
 
 
 __all__ = ["GRACE_S", "Stopped", "die_when_saved", "hold_if_dying", "request_stop", "run_begins", "run_ends",
-           "runs_in_progress", "stop_requested"]
+           "stop_requested"]

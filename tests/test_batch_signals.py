@@ -59,8 +59,9 @@ def test_sigusr1_stops_a_run_with_its_checkpoint(tmp_path) -> None:
     assert _step(out) > 0   # it was step 0: killed
 
 
-@pytest.mark.parametrize("sig, whom", [(signal.SIGUSR1, "job"), (signal.SIGTERM, "command")],
-                         ids=["SIGUSR1-to-the-job", "SIGTERM-to-the-command"])
+@pytest.mark.parametrize("sig, whom", [(signal.SIGUSR1, "job"),
+                                      pytest.param(signal.SIGTERM, "command", marks=pytest.mark.slow)],
+                         ids=["SIGUSR1-to-the-job", "SIGTERM-to-the-command"])   # the command's path: also below
 def test_a_stopped_sweep_keeps_the_work_of_its_running_points(tmp_path, sig, whom) -> None:
     """The job: every process of the command's process group (Slurm signals every process of the job);
     the command: its own process only (``kill PID``, Ctrl-C's path)."""

@@ -85,6 +85,7 @@ def test_a_run_without_its_standard_streams_runs_to_the_end(tmp_path, closed) ->
         assert "[output" not in done.stdout and " s left" not in done.stdout, done.stdout
 
 
+@pytest.mark.slow   # the run above is the same fault in the default suite
 def test_a_sweep_without_stderr_runs_its_points_and_prints_only_the_table(tmp_path) -> None:
     (tmp_path / "tiny.toml").write_text(TINY.replace("ANGLE", "0.0"))
     done = subprocess.run([sys.executable, "-m", "taisph", "sweep", "tiny.toml", "--vary", "impact.speed=1500,2000",

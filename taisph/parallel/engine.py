@@ -326,9 +326,10 @@ class Engine:
             deadline = time.monotonic() + grace_s
             try:
                 client.cancel(futures)   # a stopped run's task raises Stopped: not to be run again (retries)
-                client.run(stops.request_stop, keys, on_error="ignore")
                 while time.monotonic() < deadline:
-                    busy = client.run(stops.runs_in_progress, keys, on_error="ignore")
+                    # asked again at every poll: a task still in its set-up at the first request starts its
+                    # run later (the loop's Ctrl-C then waited the whole grace for it, under load)
+                    busy = client.run(stops.request_stop, keys, on_error="ignore")
                     if not any(isinstance(n, int) and n > 0 for n in busy.values()):
                         return
                     time.sleep(0.2)
