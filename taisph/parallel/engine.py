@@ -162,6 +162,10 @@ class QuietWorkerLog(WorkerPlugin):
         logging.getLogger("distributed.worker").addFilter(_SaidByTheCommand(worker))
 
 
+#: a stopping command waits this long for its workers' first answer (Engine.stop_tasks)
+FIRST_ANSWER_S = 3.0
+
+
 @contextlib.contextmanager
 def _children_ignore_stops() -> Iterator[None]:
     """SIGINT, and the stop signals that multiprocessing's resource tracker does not ignore itself (SIGHUP,
@@ -322,6 +326,8 @@ class Engine:
             return
         keys = [f.key for f in futures]
 
+        answered = threading.Event()
+
         def ask() -> None:
             deadline = time.monotonic() + grace_s
             try:
@@ -330,6 +336,7 @@ class Engine:
                     # asked again at every poll: a task still in its set-up at the first request starts its
                     # run later (the loop's Ctrl-C then waited the whole grace for it, under load)
                     busy = client.run(stops.request_stop, keys, on_error="ignore")
+                    answered.set()
                     if not any(isinstance(n, int) and n > 0 for n in busy.values()):
                         return
                     time.sleep(0.2)
@@ -345,7 +352,11 @@ class Engine:
         try:
             waiter = threading.Thread(target=ask, name="taisph-stop-tasks", daemon=True)
             waiter.start()
-            waiter.join(grace_s + 5.0)
+            # a worker busy in compiled code (Taichi compiling a task's kernels holds the GIL) does not answer
+            # at all: its task has no run to save yet, so no first answer in FIRST_ANSWER_S ends the wait
+            waiter.join(FIRST_ANSWER_S)
+            if answered.is_set():
+                waiter.join(grace_s + 5.0)
         finally:
             scheduler_log.setLevel(level)
 
