@@ -31,7 +31,8 @@ ROOT = Path(__file__).resolve().parent.parent
 SOD = ROOT / "scenarios" / "sod.toml"
 
 
-def _on_a_terminal(argv: list[str], hang_up_after: str, wait_s: float, ignore_hup: bool = False) -> int:
+def _on_a_terminal(argv: list[str], hang_up_after: str, wait_s: float, ignore_hup: bool = False,
+                   ready=lambda: True) -> int:
     """Run ``taisph ARGV`` on a pseudo-terminal; ``wait_s`` after it printed ``hang_up_after``, close the
     terminal; the exit status (negative: killed by that signal)."""
     pid, fd = pty.fork()
@@ -47,6 +48,12 @@ def _on_a_terminal(argv: list[str], hang_up_after: str, wait_s: float, ignore_hu
             except OSError:
                 break
     assert hang_up_after.encode() in seen, seen.decode(errors="replace")
+    while not ready() and time.time() - t0 < 300:   # e.g. a first checkpoint (the set-up is slow under load)
+        if select.select([fd], [], [], 0.2)[0]:
+            try:
+                seen += os.read(fd, 65536)
+            except OSError:
+                break
     time.sleep(wait_s)
     os.close(fd)   # the hang-up
     t1 = time.time()
@@ -87,7 +94,8 @@ def test_a_hang_up_stops_a_sweep_and_its_workers(tmp_path) -> None:
     started = time.time()
     status = _on_a_terminal(["sweep", str(tmp_path / "tiny.toml"), "--vary", "impact.speed=1500,2000", "--set",
                              "simulation.end_time=200.0", "--out", str(out), "--workers", "1"],
-                            "points in", wait_s=4.0)
+                            "points in", wait_s=1.0,
+                            ready=lambda: any((out / "points").glob("*/checkpoint.h5")))
     assert status == 130, status
     time.sleep(1.0)
     left = [p for p in psutil.process_iter(["cmdline", "create_time"]) if p.info["create_time"] >= started - 1
