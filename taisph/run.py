@@ -537,17 +537,9 @@ class Runner:
         """Integrate to the end time, writing every output; returns the summary.  Holds the run directory's
         lock (:func:`taisph.io.lock.exclusive`) meanwhile: another process writing it raises
         :class:`taisph.errors.DirectoryInUse` before the first step."""
-        with exclusive(self.run_dir):
-            token = stops.run_begins()   # a run in a Dask task: its command's stop reaches it (taisph.stops)
-            try:
-                return self._run(progress)
-            except stops.Stopped:
-                stops.run_ends(token)
-                token = None
-                stops.hold_if_dying()
-                raise
-            finally:
-                stops.run_ends(token)
+        # in a Dask task, its command's stop reaches the run (taisph.stops)
+        with exclusive(self.run_dir), stops.registered_run():
+            return self._run(progress)
 
     def _run(self, progress: bool) -> RunSummary:
         sim = self.sim

@@ -21,8 +21,8 @@ Two ways in, one way out:
   (:func:`die_when_saved`), as it would have at once before.
 
 A run asked to stop raises :class:`Stopped` at its next step boundary, after its checkpoint
-(:meth:`taisph.run.Runner.run`).  A run stopped by its own process's signal then holds its thread
-(:func:`hold_if_dying`) so that the task does not end, as an error, before the process dies: to Dask
+(:meth:`taisph.run.Runner.run`, :func:`registered_run`).  A run stopped by its own process's signal then
+holds its thread so that the task does not end, as an error, before the process dies: to Dask
 that is a lost worker, and the task is run again elsewhere, resuming from the checkpoint.
 """
 
@@ -33,7 +33,8 @@ import signal
 import sys
 import threading
 import time
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
+from contextlib import contextmanager
 
 #: at most this long a dying worker waits for its runs' checkpoints (Slurm's KillWait: 30 s by default)
 GRACE_S = 25.0
@@ -76,7 +77,7 @@ def stop_requested() -> bool:
     return False
 
 
-def run_begins() -> int | None:
+def _run_begins() -> int | None:
     """A run starts in this thread (outside the main thread; None in it, where signals reach the run)."""
     if threading.current_thread() is threading.main_thread():
         return None
@@ -86,8 +87,7 @@ def run_begins() -> int | None:
     return ident
 
 
-def run_ends(token: int | None) -> None:
-    """The run of :func:`run_begins` is over: its checkpoint, if it stopped, is written."""
+def _run_ends(token: int | None) -> None:
     if token is None:
         return
     with _lock:
@@ -95,11 +95,23 @@ def run_ends(token: int | None) -> None:
         _lock.notify_all()
 
 
-def hold_if_dying() -> None:
-    """In a process that a signal asked to stop, hold this thread until the process dies (module doc)."""
-    if _all is not None:
-        while True:
-            time.sleep(3600)
+@contextmanager
+def registered_run() -> Iterator[None]:
+    """The block is a run that its command's or its process's stop reaches (outside the main thread): it
+    raises :class:`Stopped` once its checkpoint is written.  A :class:`Stopped` leaving the block ends the run
+    first, then, in a process a signal asked to stop, holds the thread until the process dies (module doc)."""
+    token = _run_begins()
+    try:
+        yield
+    except Stopped:
+        _run_ends(token)
+        token = None
+        if _all is not None:
+            while True:
+                time.sleep(3600)
+        raise
+    finally:
+        _run_ends(token)
 
 
 def _die(signum: int) -> None:
@@ -122,5 +134,4 @@ def die_when_saved(signum: int, frame=None) -> None:
         threading.Thread(target=_die, args=(signum,), name="taisph-stop", daemon=True).start()
 
 
-__all__ = ["GRACE_S", "Stopped", "die_when_saved", "hold_if_dying", "request_stop", "run_begins", "run_ends",
-           "stop_requested"]
+__all__ = ["GRACE_S", "Stopped", "die_when_saved", "registered_run", "request_stop", "stop_requested"]

@@ -80,14 +80,13 @@ class SurvivingStream:
 STANDARD = ((0, "stdin", "r"), (1, "stdout", "w"), (2, "stderr", "w"))
 
 
-def open_closed_standard_streams() -> list[str]:
-    """Point each closed descriptor of stdin, stdout and stderr at ``/dev/null``; return their names.
+def open_closed_standard_streams() -> None:
+    """Point each closed descriptor of stdin, stdout and stderr at ``/dev/null``.
 
     Python starts with ``sys.stdin`` / ``sys.stdout`` / ``sys.stderr`` ``None`` for a descriptor that was
     closed when it started; each of those gets a text stream on the new descriptor (and ``sys.__stdin__``
     and the like too, where they are ``None``).  Descriptors that are open are left as they are.
     """
-    opened = []
     for fd, name, mode in STANDARD:
         try:
             os.fstat(fd)
@@ -99,14 +98,12 @@ def open_closed_standard_streams() -> list[str]:
         if null != fd:      # the lowest free descriptor is fd, the lower ones being open by now
             os.dup2(null, fd)
             os.close(null)
-        opened.append(name)
         if getattr(sys, name) is None:
             stream = open(fd, mode, buffering=1 if mode == "w" else -1, encoding="utf-8",
                           errors="backslashreplace", closefd=False)
             setattr(sys, name, stream)
             if getattr(sys, f"__{name}__") is None:
                 setattr(sys, f"__{name}__", stream)
-    return opened
 
 
 def install() -> None:

@@ -45,27 +45,29 @@ log = logging.getLogger(__name__)
 ERROR_PREFIX = "taisph: error: "
 
 
-def _child_run(proc: subprocess.Popen) -> tuple[bool, str, str]:
-    """Wait for the child's collision, reading its output meanwhile; when this task is asked to stop
-    (:mod:`taisph.stops`), SIGTERM makes the child write its checkpoint and stop, as any run does.  Before,
-    the child ran its collision to the end after its command had stopped (it inherits the worker's ignored
-    SIGINT).  Returns whether the stop was asked, and the child's stdout and stderr."""
-    token, asked = stops.run_begins(), False
-    try:
-        while True:
-            try:
-                out, err = proc.communicate(timeout=0.2)
-                return asked, out, err
-            except subprocess.TimeoutExpired:
-                if not asked and stops.stop_requested():
-                    asked = True
-                    proc.send_signal(signal.SIGTERM)
-    except BaseException:
-        proc.kill()
-        proc.wait()
-        raise
-    finally:
-        stops.run_ends(token)
+def _child_run(proc: subprocess.Popen, what: str) -> tuple[str, str]:
+    """Wait for the child's collision, reading its output meanwhile, and return its stdout and stderr.  When
+    this task is asked to stop (:mod:`taisph.stops`), SIGTERM makes the child write its checkpoint and stop,
+    as any run does, and :class:`taisph.stops.Stopped` is raised.  Before, the child ran its collision on
+    after its command had stopped, an orphan."""
+    with stops.registered_run():
+        asked = False
+        try:
+            while True:
+                try:
+                    out, err = proc.communicate(timeout=0.2)
+                    break
+                except subprocess.TimeoutExpired:
+                    if not asked and stops.stop_requested():
+                        asked = True
+                        proc.send_signal(signal.SIGTERM)
+        except BaseException:
+            proc.kill()
+            proc.wait()
+            raise
+        if asked and proc.returncode != 0:   # it wrote its checkpoint and stopped (0: it had finished)
+            raise stops.Stopped(f"{what} was asked to stop; its checkpoint is written")
+        return out, err
 
 
 def resolve_sph_in_process(collision: dict, collisions_dir: str, settings: dict, arch: str = "cpu",
@@ -79,10 +81,7 @@ def resolve_sph_in_process(collision: dict, collisions_dir: str, settings: dict,
         proc = subprocess.Popen([sys.executable, "-m", "taisph.evolve.sph_task", str(c_path), str(collisions_dir),
                                  str(s_path), str(o_path), arch, str(threads)], stdout=subprocess.PIPE,
                                 stderr=subprocess.PIPE, text=True)
-        asked, out, err = _child_run(proc)
-        if asked and (proc.returncode != 0 or not o_path.exists()):   # it wrote its checkpoint and stopped
-            stops.hold_if_dying()
-            raise stops.Stopped(f"SPH collision {collision.get('id')} was asked to stop; its checkpoint is written")
+        out, err = _child_run(proc, f"SPH collision {collision.get('id')}")
         if proc.returncode != 0 or not o_path.exists():
             lines = (err or out).strip().splitlines()
             if proc.returncode == 2 and lines and lines[-1].startswith(ERROR_PREFIX):   # main's one line
