@@ -29,6 +29,7 @@ import signal
 import sys
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
@@ -346,6 +347,7 @@ class Runner:
         self.scales: dict[str, float] = {}
         self.notes: list[str] = []   # one-line remarks for the user (damaged snapshots moved, resume changes)
         self.checkpointed: tuple[float, int] | None = None   # (t, step) of the checkpoint on disk
+        self.stopped_in_a_step = False   # StoppedBeforeAStep: the state in memory may be half a step on
         #: how to go on after a failed write, for the message (the pipeline resumes its own run)
         self.continue_hint = f"continue with 'taisph run --resume {self.run_dir}'"
 
@@ -514,6 +516,7 @@ class Runner:
         write_checkpoint(self.run_dir / "checkpoint.h5", self.sim.checkpoint_arrays(), meta)
         self.checkpointed = (self.sim.t, self.sim.step_count)
         self._last_ckpt_wall = time.monotonic()
+        stops.checkpoint_written()
 
     def conservation_errors(self) -> dict[str, float]:
         row = self.sim.conserved()
@@ -537,8 +540,13 @@ class Runner:
         """Integrate to the end time, writing every output; returns the summary.  Holds the run directory's
         lock (:func:`taisph.io.lock.exclusive`) meanwhile: another process writing it raises
         :class:`taisph.errors.DirectoryInUse` before the first step."""
-        # in a Dask task, its command's stop reaches the run (taisph.stops)
-        with exclusive(self.run_dir), stops.registered_run():
+        if self.stopped_in_a_step:
+            raise RunDirError(f"this run stopped in the middle of a step, and its state in memory is not that "
+                              f"of a step: continue from its checkpoint, Runner.resume('{self.run_dir}') or "
+                              f"'taisph run --resume {self.run_dir}'")
+        # in a Dask task, its command's stop reaches the run (taisph.stops); it starts from its checkpoint or
+        # its set-up, and each step and checkpoint is reported
+        with exclusive(self.run_dir), stops.registered_run(saved=True):
             return self._run(progress)
 
     def _run(self, progress: bool) -> RunSummary:
@@ -550,7 +558,8 @@ class Runner:
         steps0 = sim.step_count
         self._last_ckpt_wall = wall0
         reporter = _Progress(sim, end, enabled=progress)
-        stop = _DeferredStop()
+        stop = _DeferredStop(nothing_to_save=lambda: self.checkpointed is not None
+                             and self.checkpointed[1] == sim.step_count)
         try:
             with reporter, stop:
                 stop.check()   # a Ctrl-C of the set-up: stop before the first step
@@ -558,6 +567,7 @@ class Runner:
                     t_out = self.output_time(self.next_output)
 
                     def callback(s, t_out=t_out):
+                        stops.step_taken()
                         reporter.update()
                         if float(s.dt_limits.min()) < dt_floor:
                             raise StateError(_collapse_message(s, dt_floor, end))
@@ -575,6 +585,9 @@ class Runner:
             _write_failed(bad, sim)
             raise StateError(f"{exc}; the state at failure is in {bad}, the last good snapshot is "
                              f"{snapshot_path(self.run_dir, self.next_output - 1)}") from None
+        except StoppedBeforeAStep:   # the state may be half a step on: the checkpoint on disk is the run's
+            self.stopped_in_a_step = True
+            raise
         except (KeyboardInterrupt, stops.Stopped):
             self._checkpoint()
             raise
@@ -592,6 +605,11 @@ class Runner:
                           conservation=self.conservation_errors(), outputs=self.next_output, session_steps=steps)
 
 
+class StoppedBeforeAStep(KeyboardInterrupt):
+    """A stop signal reached a run that had taken no step since its checkpoint: the run stopped at once, and
+    the checkpoint on disk is its state (:class:`_DeferredStop`)."""
+
+
 class _DeferredStop:
     """SIGINT, SIGTERM and SIGHUP (:func:`taisph.interrupts.stop_signals`) during a run only set a flag; the
     run stops at the next step boundary.
@@ -601,11 +619,19 @@ class _DeferredStop:
     the way out would hold that state.  With the flag the checkpoint is always of a complete step, and
     SIGTERM (what batch schedulers send at the time limit) stops a run the same way as Ctrl-C.  Only in
     the main thread (Python delivers signals there); elsewhere signals behave as before.
+
+    A run with no step taken since its checkpoint (``nothing_to_save``) has nothing the next step boundary
+    would keep: it stops at once, :class:`StoppedBeforeAStep`, and writes no checkpoint.  Its first step can
+    be far: it compiles the run's kernels, 20-40 s on two loaded cores with Taichi's kernel cache cold (a
+    fresh installation).  Before, Ctrl-C waited for that, and the loop's ``--sph-isolation process`` child,
+    sent SIGTERM by its stopping command, outlived the command's 25-s grace as an orphan holding its run's
+    lock.
     """
 
-    def __init__(self) -> None:
+    def __init__(self, nothing_to_save: Callable[[], bool] = lambda: False) -> None:
         self.received: int | None = None
         self._old: dict = {}
+        self._nothing_to_save = nothing_to_save
 
     def __enter__(self) -> _DeferredStop:
         if threading.current_thread() is threading.main_thread():
@@ -622,6 +648,8 @@ class _DeferredStop:
 
     def _handler(self, signum, frame) -> None:
         self.received = signum
+        if self._nothing_to_save():
+            raise StoppedBeforeAStep(signal.Signals(signum).name)
 
     def check(self) -> None:
         if self.received is not None:

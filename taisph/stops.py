@@ -21,7 +21,12 @@ Two ways in, one way out:
   (:func:`die_when_saved`), as it would have at once before.
 
 A run asked to stop raises :class:`Stopped` at its next step boundary, after its checkpoint
-(:meth:`taisph.run.Runner.run`, :func:`registered_run`).  A run stopped by its own process's signal then
+(:meth:`taisph.run.Runner.run`, :func:`registered_run`).  Only a run with steps taken since its last
+checkpoint is waited for (:func:`step_taken`, :func:`checkpoint_written`): one that has none loses nothing
+when its worker is closed or dies at once.  Its next step boundary can be far: the first step of a run
+compiles its kernels, 20-40 s on two loaded cores with Taichi's kernel cache cold, and the loop's Ctrl-C
+waited the whole grace for it (33.7 s, in the project's CI of 6661910), to save a checkpoint identical to
+the one it had.  A run stopped by its own process's signal then
 holds its thread so that the task does not end, as an error, before the process dies: to Dask
 that is a lost worker, and the task is run again elsewhere, resuming from the checkpoint.
 """
@@ -48,6 +53,7 @@ _lock = threading.Condition()
 _all: int | None = None            # the signal that asked every run of this process to stop
 _keys: set[str] = set()            # the Dask tasks asked to stop by their command
 _runs: dict[int, str | None] = {}  # thread ident -> the Dask task key of the run in that thread
+_unsaved: set[int] = set()         # the runs (thread idents) with steps taken since their last checkpoint
 
 
 def _task_key() -> str | None:
@@ -58,11 +64,29 @@ def _task_key() -> str | None:
 
 def request_stop(keys: Iterable[str]) -> int:
     """Ask the runs of the Dask tasks ``keys`` to stop (a signal asks every run: :func:`die_when_saved`);
-    returns how many of those runs are in progress, asked now or before and not yet saved."""
+    returns how many of those runs have work to save: in progress, with steps taken since their last
+    checkpoint (a run with none is asked all the same, and stops at its next step boundary if it gets there)."""
     with _lock:
         running = set(keys) & set(_runs.values())   # only runs that are on: a key kept would stop a later task
         _keys.update(running)
-        return len(running)
+        return sum(1 for ident in _unsaved if _runs.get(ident) in running)
+
+
+def step_taken() -> None:
+    """The run in this thread has taken a step: it has work that its checkpoint does not hold."""
+    ident = threading.get_ident()
+    if ident in _runs:   # a run in the main thread is not registered (module doc)
+        with _lock:
+            _unsaved.add(ident)
+
+
+def checkpoint_written() -> None:
+    """The run in this thread has written its checkpoint: stopping it now loses nothing."""
+    ident = threading.get_ident()
+    if ident in _unsaved:
+        with _lock:
+            _unsaved.discard(ident)
+            _lock.notify_all()
 
 
 def stop_requested() -> bool:
@@ -77,13 +101,15 @@ def stop_requested() -> bool:
     return False
 
 
-def _run_begins() -> int | None:
+def _run_begins(saved: bool) -> int | None:
     """A run starts in this thread (outside the main thread; None in it, where signals reach the run)."""
     if threading.current_thread() is threading.main_thread():
         return None
     ident = threading.get_ident()
     with _lock:
         _runs[ident] = _task_key()
+        if not saved:
+            _unsaved.add(ident)
     return ident
 
 
@@ -92,15 +118,20 @@ def _run_ends(token: int | None) -> None:
         return
     with _lock:
         _keys.discard(_runs.pop(token, None))   # a request for it, asked again while it saved, ends with it
+        _unsaved.discard(token)
         _lock.notify_all()
 
 
 @contextmanager
-def registered_run() -> Iterator[None]:
+def registered_run(saved: bool = False) -> Iterator[None]:
     """The block is a run that its command's or its process's stop reaches (outside the main thread): it
     raises :class:`Stopped` once its checkpoint is written.  A :class:`Stopped` leaving the block ends the run
-    first, then, in a process a signal asked to stop, holds the thread until the process dies (module doc)."""
-    token = _run_begins()
+    first, then, in a process a signal asked to stop, holds the thread until the process dies (module doc).
+
+    ``saved``: the run starts with nothing to lose (from its checkpoint or its set-up) and reports its steps
+    and checkpoints (:func:`step_taken`, :func:`checkpoint_written`); otherwise it is waited for until it
+    ends (a child process's run, whose steps this process does not see)."""
+    token = _run_begins(saved)
     try:
         yield
     except Stopped:
@@ -117,14 +148,15 @@ def registered_run() -> Iterator[None]:
 def _die(signum: int) -> None:
     deadline = time.monotonic() + GRACE_S
     with _lock:
-        while _runs and time.monotonic() < deadline:
+        while _unsaved and time.monotonic() < deadline:
             _lock.wait(0.2)
     os.kill(os.getpid(), signum)   # its default action again (die_when_saved): the process dies by it
 
 
 def die_when_saved(signum: int, frame=None) -> None:
     """A signal handler: every run of this process stops at its next step and writes its checkpoint; then
-    (at most :data:`GRACE_S` later) the process dies by ``signum``, as it would have without the handler."""
+    (once no run has unsaved steps, at most :data:`GRACE_S` later) the process dies by ``signum``, as it would
+    have without the handler."""
     global _all
     signal.signal(signum, signal.SIG_DFL)   # here, in the main thread (a second one acts at once)
     with _lock:
@@ -134,4 +166,5 @@ def die_when_saved(signum: int, frame=None) -> None:
         threading.Thread(target=_die, args=(signum,), name="taisph-stop", daemon=True).start()
 
 
-__all__ = ["GRACE_S", "Stopped", "die_when_saved", "registered_run", "request_stop", "stop_requested"]
+__all__ = ["GRACE_S", "Stopped", "checkpoint_written", "die_when_saved", "registered_run", "request_stop",
+           "step_taken", "stop_requested"]

@@ -46,12 +46,14 @@ def _wait_for(proc: subprocess.Popen, paths: list[Path], timeout_s: float = 300.
 
 
 def test_sigusr1_stops_a_run_with_its_checkpoint(tmp_path) -> None:
+    """Once the run has taken steps (its first output after the set-up's; a run with none stops at once,
+    tests/test_stops.py)."""
     out = tmp_path / "R"
     proc = subprocess.Popen([sys.executable, "-m", "taisph", "run", SOD, "--out", str(out), "--quiet", *SLOW,
-                             "--set", "simulation.end_time=50"],
+                             "--set", "simulation.end_time=50", "--set", "simulation.output_interval=0.05"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    _wait_for(proc, [out / "checkpoint.h5"])
-    time.sleep(3.0)
+    _wait_for(proc, [out / "snapshots" / "snap_00001.h5"])
+    time.sleep(0.5)
     proc.send_signal(signal.SIGUSR1)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err
@@ -93,13 +95,15 @@ def test_the_loops_child_process_collision_stops_with_its_command(tmp_path) -> N
                              "--quiet"], cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             start_new_session=True, preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     t0 = time.time()
-    while not list(out.glob("collisions/*/run/checkpoint.h5")):
+    # once the child has taken steps (its first output after the set-up's): one with none stops at once, at
+    # the set-up's checkpoint (tests/test_stops.py)
+    while not list(out.glob("collisions/*/run/snapshots/snap_00001.h5")):
         if proc.poll() is not None:
             raise AssertionError(f"the loop ended first: {proc.communicate()}")
         assert time.time() - t0 < 300, "no collision started within 300 s"
         time.sleep(0.2)
     started = [c.parent for c in out.glob("collisions/*/run/checkpoint.h5")]
-    time.sleep(3.0)
+    time.sleep(1.0)
     proc.send_signal(signal.SIGTERM)   # the command alone: the child hears nothing of it
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err

@@ -343,30 +343,36 @@ class Engine:
             except Exception:   # noqa: BLE001 - a worker or scheduler going away: nothing more to wait for
                 return
 
-        # in a thread of its own, so that a worker that never answers holds the command at most grace_s; the
-        # embedded scheduler's "broadcast to ... failed" of a worker that died by the job's signal meanwhile
-        # (taisph.stops.die_when_saved) is not shown
-        scheduler_log = logging.getLogger("distributed.scheduler")
-        level = scheduler_log.level
-        scheduler_log.setLevel(logging.CRITICAL)
-        try:
-            waiter = threading.Thread(target=ask, name="taisph-stop-tasks", daemon=True)
-            waiter.start()
-            # a worker busy in compiled code (Taichi compiling a task's kernels holds the GIL) does not answer
-            # at all: its task has no run to save yet, so no first answer in FIRST_ANSWER_S ends the wait
-            waiter.join(FIRST_ANSWER_S)
-            if answered.is_set():
-                waiter.join(grace_s + 5.0)
-        finally:
-            scheduler_log.setLevel(level)
+        # in a thread of its own, so that a worker that never answers holds the command at most grace_s
+        waiter = threading.Thread(target=ask, name="taisph-stop-tasks", daemon=True)
+        waiter.start()
+        # a worker busy in compiled code (Taichi compiling a task's kernels holds the GIL) does not answer
+        # at all: its task has no run to save yet, so no first answer in FIRST_ANSWER_S ends the wait
+        waiter.join(FIRST_ANSWER_S)
+        if answered.is_set():
+            waiter.join(grace_s + 5.0)
 
     def close(self) -> None:
         """Close the client and the embedded cluster.  While a KeyboardInterrupt unwinds (Ctrl-C, SIGTERM,
         SIGHUP: the command stops) the running tasks are first asked to write their checkpoints
         (:meth:`stop_tasks`); a second interrupt skips that wait."""
-        if sys.exc_info()[0] is KeyboardInterrupt:
+        if sys.exc_info()[0] is not KeyboardInterrupt:
+            self._close()
+            return
+        # the embedded scheduler's "broadcast to ... failed" of a worker that died by the job's signal
+        # (taisph.stops.die_when_saved), or that the close ends while the request of stop_tasks is on, is not
+        # shown beside the command's one line
+        scheduler_log = logging.getLogger("distributed.scheduler")
+        level = scheduler_log.level
+        scheduler_log.setLevel(logging.CRITICAL)
+        try:
             with contextlib.suppress(KeyboardInterrupt):
                 self.stop_tasks()
+            self._close()
+        finally:
+            scheduler_log.setLevel(level)
+
+    def _close(self) -> None:
         if self.client is not None:
             # after SchedulerLost the client's reconnection attempt is cancelled by the close, which
             # distributed logs as a page of traceback beside taisph's one line: not shown then
