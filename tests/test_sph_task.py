@@ -7,6 +7,13 @@ nothing of a collision (arrays, launch plans, the cached argument sets of taisph
 the next one; a stale pointer or pooled buffer that did would change the second collision's numbers.
 """
 
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
 import pytest
 
 import taisph.evolve.sph_task as sph_task
@@ -77,3 +84,55 @@ def test_a_named_error_in_the_child_process_comes_back_as_its_one_line(tmp_path)
     assert "settings.bogus" in text and "Traceback" not in text and "\n" not in text
     out = sph_task.collision_task(sph_task.resolve_sph_in_process, _collision(0.0), str(tmp_path), {"bogus": 1})
     assert list(out) == [sph_task.TASK_FAILED] and "settings.bogus" in out[sph_task.TASK_FAILED]
+
+
+_PARENT = """
+import subprocess, sys
+child = subprocess.Popen([sys.executable, "-c", sys.argv[1]])
+print(child.pid, flush=True)
+child.wait()
+"""
+
+_CHILD = """
+import os, time
+from taisph.evolve.sph_task import end_with_parent
+end_with_parent(os.getppid())
+print("watching", flush=True)
+BUSY
+"""
+
+
+@pytest.mark.parametrize("busy", [
+    "time.sleep(60)",
+    # one C call that holds the GIL all along, as Taichi compiling a kernel did (> 25 s): no Python thread runs
+    pytest.param("sum(range(10 ** 11))", marks=pytest.mark.skipif(
+        not sys.platform.startswith("linux"), reason="only Linux has prctl(PR_SET_PDEATHSIG)")),
+], ids=["sleeping", "holding-the-gil"])
+def test_a_collision_child_ends_with_the_worker_that_started_it(busy) -> None:
+    """The worker killed (the out-of-memory killer, its nanny, a stopping command's close): its collision's
+    child process goes with it.  Before, it ran on, an orphan holding the run's lock (module doc)."""
+    parent = subprocess.Popen([sys.executable, "-c", _PARENT, _CHILD.replace("BUSY", busy)],
+                              stdout=subprocess.PIPE, text=True)
+    child = int(parent.stdout.readline())
+    assert parent.stdout.readline() == "watching\n"   # its import and end_with_parent are done
+    time.sleep(0.2)
+    os.kill(parent.pid, signal.SIGKILL)
+    parent.wait()
+    t0 = time.monotonic()
+    try:
+        while _alive(child):
+            assert time.monotonic() - t0 < 5.0, "the child outlived its parent by 5 s"
+            time.sleep(0.05)
+    finally:
+        if _alive(child):
+            os.kill(child, signal.SIGKILL)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    # an exited child not yet reaped by its new parent is a zombie: it is gone
+    stat = Path(f"/proc/{pid}/stat")
+    return not (stat.exists() and stat.read_text().rsplit(")", 1)[1].split()[0] == "Z")

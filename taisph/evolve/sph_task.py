@@ -20,17 +20,27 @@ Two ways to run a collision (``taisph evolve --sph-isolation``):
 
 Either way ``resolve_sph`` resumes a half-run collision from its checkpoint.
 
-    python -m taisph.evolve.sph_task COLLISION.json COLLISIONS_DIR SETTINGS.json OUT.json ARCH THREADS
+The child ends with the worker that started it (:func:`end_with_parent`): a worker killed (out of memory,
+its nanny, the close of a stopping command after its grace) left the child running its collision as an
+orphan that held the run's lock, so the task run again elsewhere found the run directory in use.  Measured
+on 6661910: ``taisph evolve --sph-isolation process`` stopped by SIGTERM with Taichi's kernel cache cold; the
+child was compiling a kernel of its first step (one Taichi call of over 25 s on two loaded cores, through
+which no Python signal handler runs) and was still there after the command had ended.
+
+    python -m taisph.evolve.sph_task COLLISION.json COLLISIONS_DIR SETTINGS.json OUT.json ARCH THREADS PARENT_PID
 """
 
 from __future__ import annotations
 
 import json
 import logging
+import os
 import signal
 import subprocess
 import sys
 import tempfile
+import threading
+import time
 from collections.abc import Callable
 from pathlib import Path
 
@@ -79,7 +89,8 @@ def resolve_sph_in_process(collision: dict, collisions_dir: str, settings: dict,
         c_path.write_text(json.dumps(collision))
         s_path.write_text(json.dumps(settings))
         proc = subprocess.Popen([sys.executable, "-m", "taisph.evolve.sph_task", str(c_path), str(collisions_dir),
-                                 str(s_path), str(o_path), arch, str(threads)], stdout=subprocess.PIPE,
+                                 str(s_path), str(o_path), arch, str(threads), str(os.getpid())],
+                                stdout=subprocess.PIPE,
                                 stderr=subprocess.PIPE, text=True)
         out, err = _child_run(proc, f"SPH collision {collision.get('id')}")
         if proc.returncode != 0 or not o_path.exists():
@@ -128,8 +139,32 @@ def collision_task(task: Callable[..., dict], collision: dict, collisions_dir: s
         return {TASK_FAILED: one_line(exc)}
 
 
+#: how often a child looks whether its parent is still there (:func:`end_with_parent`)
+PARENT_POLL_S = 0.5
+
+
+def end_with_parent(parent: int) -> None:
+    """Kill this process (SIGKILL) once its parent process ``parent`` is gone.  On Linux the kernel does it
+    (``prctl(PR_SET_PDEATHSIG)``: the GIL is not needed, and a kernel call that compiles holds it for tens of
+    seconds); elsewhere, and for a parent gone before this call, a thread of its own looks every
+    :data:`PARENT_POLL_S`.  Its checkpoint keeps what it did: the task run again resumes."""
+    if sys.platform.startswith("linux"):
+        import ctypes
+
+        pr_set_pdeathsig = 1
+        ctypes.CDLL(None, use_errno=True).prctl(pr_set_pdeathsig, int(signal.SIGKILL), 0, 0, 0)
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(PARENT_POLL_S)
+        os.kill(os.getpid(), signal.SIGKILL)
+
+    threading.Thread(target=watch, name="taisph-parent-watch", daemon=True).start()
+
+
 def main(argv: list[str]) -> int:
-    c_path, collisions_dir, s_path, o_path, arch, threads = argv
+    c_path, collisions_dir, s_path, o_path, arch, threads, parent = argv
+    end_with_parent(int(parent))
     runtime.init(arch=arch, precision="f64", threads=int(threads))
     try:
         outcome = resolve_sph(json.loads(Path(c_path).read_text()), collisions_dir,
