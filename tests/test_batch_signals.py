@@ -66,14 +66,16 @@ def test_sigusr1_stops_a_run_with_its_checkpoint(tmp_path) -> None:
                          ids=["SIGUSR1-to-the-job", "SIGTERM-to-the-command"])   # the command's path: also below
 def test_a_stopped_sweep_keeps_the_work_of_its_running_points(tmp_path, sig, whom) -> None:
     """The job: every process of the command's process group (Slurm signals every process of the job);
-    the command: its own process only (``kill PID``, Ctrl-C's path)."""
+    the command: its own process only (``kill PID``, Ctrl-C's path).  Once both points have taken steps
+    (their first outputs after the set-up's; a run with none stops at once)."""
     out = tmp_path / "S"
     proc = subprocess.Popen([sys.executable, "-m", "taisph", "sweep", SOD, "--out", str(out), *SLOW,
-                             "--vary", "simulation.end_time=40,50", "--workers", "2"], start_new_session=True,
+                             "--set", "simulation.output_interval=0.05", "--vary", "simulation.end_time=40,50",
+                             "--workers", "2"], start_new_session=True,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     points = [out / "points" / f"simulation.end_time={e}" for e in (40, 50)]
-    _wait_for(proc, [p / "checkpoint.h5" for p in points])
-    time.sleep(3.0)
+    _wait_for(proc, [p / "snapshots" / "snap_00001.h5" for p in points])
+    time.sleep(0.5)
     (os.killpg if whom == "job" else os.kill)(proc.pid, sig)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err

@@ -68,10 +68,13 @@ def _on_a_terminal(argv: list[str], hang_up_after: str, wait_s: float, ignore_hu
 
 
 def test_a_hang_up_stops_the_run_with_its_checkpoint(tmp_path) -> None:
+    """Hung up once the run has taken steps (its first output after the set-up's): a run that has taken none
+    stops at once, at the set-up's checkpoint (tests/test_stops.py)."""
     out = tmp_path / "A"
     status = _on_a_terminal(["run", str(SOD), "--out", str(out), "--set", "setup.spacing=0.001",
-                             "--set", "simulation.end_time=50", "--set", "simulation.output_interval=10"],
-                            "particles, dim", wait_s=3.0)
+                             "--set", "simulation.end_time=50", "--set", "simulation.output_interval=0.05"],
+                            "particles, dim", wait_s=0.5,
+                            ready=lambda: (out / "snapshots" / "snap_00001.h5").exists())
     assert status == 130, status
     _, meta = read_checkpoint(out / "checkpoint.h5")
     assert meta["simulation"]["step"] > 0, meta["simulation"]   # the work is kept (it was step 0: killed)

@@ -80,7 +80,7 @@ def _one_stop_line(proc: subprocess.Popen, err: str, resume: str) -> None:
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["ctrl-c", "sigterm"])
 def test_a_sweep_stops_in_one_line_and_resumes(tmp_path, sig) -> None:
     (tmp_path / "tiny.toml").write_text(TINY.replace("ANGLE", "0.0"))
-    argv = ["sweep", "tiny.toml", "--vary", "impact.speed=1500,2000", "--set", "simulation.end_time=20.0",
+    argv = ["sweep", "tiny.toml", "--vary", "impact.speed=1500,2000", "--set", "simulation.end_time=8.0",
             "--out", "S", "--workers", "1", "--quiet"]
     proc = _start(argv, tmp_path)
     err, _ = _stop(proc, sig, lambda: any((tmp_path / "S" / "points").glob("*/checkpoint.h5")), "the sweep")

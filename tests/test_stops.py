@@ -156,10 +156,10 @@ def test_a_worker_signalled_dies_once_its_runs_are_saved(tmp_path, state) -> Non
     assert took < 20.0, took
 
 
-def test_a_run_stopped_in_its_first_step_stops_at_once_and_resumes(tmp_path) -> None:
+def test_a_run_stopped_in_its_first_step_stops_at_once(tmp_path) -> None:
     """Ctrl-C as soon as the run begins (its set-up has written the first snapshot and checkpoint; it
     prints the particle count), with an empty kernel cache: the first step is compiling.  The run stops
-    without a step, its checkpoint is that of step 0, and it resumes to the end."""
+    without a step and its checkpoint is that of step 0 (its resume: the test below, in this process)."""
     env = dict(os.environ, TI_OFFLINE_CACHE_FILE_PATH=str(tmp_path / "ticache"), PYTHONUNBUFFERED="1")
     run = tmp_path / "R"
     argv = [sys.executable, "-m", "taisph", "run", SOD, "--out", str(run), "--set", "simulation.end_time=0.02"]
@@ -176,10 +176,6 @@ def test_a_run_stopped_in_its_first_step_stops_at_once_and_resumes(tmp_path) -> 
     assert proc.returncode == 130, err
     assert "stopped at t = 0 s; the checkpoint is written" in out + err, (out, err)
     assert read_checkpoint(run / "checkpoint.h5")[1]["simulation"]["step"] == 0   # at its first boundary: 1
-    done = subprocess.run([sys.executable, "-m", "taisph", "run", "--resume", str(run), "--quiet"], cwd=tmp_path,
-                          env=env, capture_output=True, text=True, timeout=300)
-    assert done.returncode == 0, done.stderr
-    assert read_checkpoint(run / "checkpoint.h5")[1]["simulation"]["t"] == pytest.approx(0.02)
 
 
 def test_a_stop_in_the_middle_of_a_step_keeps_the_checkpoint_and_no_half_step(tmp_path, monkeypatch) -> None:
