@@ -216,9 +216,8 @@ def cmd_run(args) -> int:
                           f"{rep.v_max:.3g} m/s = {rep.v_max / rep.v_ref:.2g} v_ref")
         try:
             summary = runner.run(progress=not args.quiet)
-        except KeyboardInterrupt:   # the checkpoint's time: a run stopped in its first step is not at sim.t
-            t = runner.checkpointed[0] if runner.checkpointed else runner.sim.t
-            console.print(f"stopped at t = {t:.6g} s; the checkpoint is written: continue with "
+        except KeyboardInterrupt:
+            console.print(f"stopped at t = {runner.checkpoint_t:.6g} s; the checkpoint is written: continue with "
                           f"'taisph run --resume {runner.run_dir}'", markup=False)
             return 130
         table = Table(title=f"taisph run {runner.scenario.simulation.name}: done", show_header=False)

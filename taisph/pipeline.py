@@ -340,9 +340,10 @@ def _stage_sph(scenario_path: Path, scenario: Scenario, overrides: list[str], ru
     runner.continue_hint = "run the same command again to resume the SPH run from it"
     try:
         summary = runner.run(progress=progress)
-    except KeyboardInterrupt:   # Runner.run wrote the checkpoint of the last complete step
-        raise PipelineStopped(f"stopped in the sph stage at t = {runner.sim.t:.6g} s of {end:g} s; the checkpoint "
-                              "is written: run the same command again to resume the SPH run from it") from None
+    except KeyboardInterrupt:   # Runner.run wrote the checkpoint of the last complete step, or had it
+        raise PipelineStopped(f"stopped in the sph stage at t = {runner.checkpoint_t:.6g} s of {end:g} s; the "
+                              "checkpoint is written: run the same command again to resume the SPH run "
+                              "from it") from None
     if summary.t_end < end * (1.0 - 1e-9):
         raise RunDirError(f"the SPH run stopped at t = {summary.t_end:.6g} s before end_time = {end:g} s "
                           f"(simulation.max_steps = {scenario.simulation.max_steps}); raise max_steps and run "

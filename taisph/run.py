@@ -518,6 +518,12 @@ class Runner:
         self._last_ckpt_wall = time.monotonic()
         stops.checkpoint_written()
 
+    @property
+    def checkpoint_t(self) -> float:
+        """The time of the checkpoint on disk, where a stopped run goes on from (``sim.t`` if none is written
+        yet): a run stopped in the middle of a step (:class:`StoppedBeforeAStep`) is not at ``sim.t``."""
+        return self.checkpointed[0] if self.checkpointed is not None else self.sim.t
+
     def conservation_errors(self) -> dict[str, float]:
         row = self.sim.conserved()
         ini = self.initial or row

@@ -32,8 +32,8 @@ SOD = str(Path(__file__).resolve().parent.parent / "scenarios" / "sod.toml")
 
 
 def _in_thread(key: str, body, saved: bool) -> tuple[threading.Thread, threading.Event, list]:
-    """``body(events)`` as the registered run of Dask task ``key`` in a thread of its own; ``go`` releases each
-    of its phases, ``seen`` collects what it raised."""
+    """``body(go)`` as the registered run of Dask task ``key`` in a thread of its own; ``go`` releases each of
+    its phases, ``seen`` collects the :class:`taisph.stops.Stopped` it raised."""
     go, seen = threading.Event(), []
 
     def target() -> None:
@@ -130,14 +130,11 @@ def run():
             print("checkpoint", flush=True)
             stops.checkpoint_written()
             raise stops.Stopped("asked")
-        print("ready", flush=True)
         time.sleep(60)        # its first step, compiling: no step boundary in sight
 
 threading.Thread(target=run, daemon=True).start()
 time.sleep(0.5)
-print("ready", flush=True)
-t0 = time.monotonic()
-os.kill(os.getpid(), signal.SIGTERM)
+os.kill(os.getpid(), signal.SIGTERM)   # as Slurm signals every process of the job
 while True:
     time.sleep(0.1)
 """
@@ -205,7 +202,7 @@ def test_a_stop_in_the_middle_of_a_step_keeps_the_checkpoint_and_no_half_step(tm
         runner.run(progress=False)
     monkeypatch.setattr(Simulation, "post_stage", real_post_stage)
     assert isinstance(stopped.value, StoppedBeforeAStep)
-    assert len(calls) == 1 and runner.sim.step_count == 0
+    assert len(calls) == 1 and runner.sim.step_count == 0 and runner.checkpoint_t == 0.0   # what the CLI says
     assert read_checkpoint(tmp_path / "R" / "checkpoint.h5")[1]["simulation"]["step"] == 0
     with pytest.raises(RunDirError, match="continue from its checkpoint"):
         runner.run(progress=False)
