@@ -628,10 +628,10 @@ class _DeferredStop:
 
     A run with no step taken since its checkpoint (``nothing_to_save``) has nothing the next step boundary
     would keep: it stops at once, :class:`StoppedBeforeAStep`, and writes no checkpoint.  Its first step can
-    be far: it compiles the run's kernels, 20-40 s on two loaded cores with Taichi's kernel cache cold (a
-    fresh installation).  Before, Ctrl-C waited for that, and the loop's ``--sph-isolation process`` child,
-    sent SIGTERM by its stopping command, outlived the command's 25-s grace as an orphan holding its run's
-    lock.
+    be far: it compiles the run's kernels, with Taichi's kernel cache cold (a fresh installation) ~8 s for
+    the Sod tube and over 25 s for a loop collision on two loaded cores.  Before, Ctrl-C waited for that
+    (8.4 s for the Sod tube; 0.5 s now).  The handler runs between two Python bytecodes only: a single
+    Taichi call that compiles holds it off until it returns.
     """
 
     def __init__(self, nothing_to_save: Callable[[], bool] = lambda: False) -> None:

@@ -24,9 +24,9 @@ A run asked to stop raises :class:`Stopped` at its next step boundary, after its
 (:meth:`taisph.run.Runner.run`, :func:`registered_run`).  Only a run with steps taken since its last
 checkpoint is waited for (:func:`step_taken`, :func:`checkpoint_written`): one that has none loses nothing
 when its worker is closed or dies at once.  Its next step boundary can be far: the first step of a run
-compiles its kernels, 20-40 s on two loaded cores with Taichi's kernel cache cold, and the loop's Ctrl-C
-waited the whole grace for it (33.7 s, in the project's CI of 6661910), to save a checkpoint identical to
-the one it had.  A run stopped by its own process's signal then
+compiles its kernels, over 25 s for a loop collision on two loaded cores with Taichi's kernel cache cold,
+and the loop's Ctrl-C waited the whole grace for it (33.7 s, in the project's CI of 6661910), to save a
+checkpoint identical to the one it had.  A run stopped by its own process's signal then
 holds its thread so that the task does not end, as an error, before the process dies: to Dask
 that is a lost worker, and the task is run again elsewhere, resuming from the checkpoint.
 """

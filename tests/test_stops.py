@@ -1,7 +1,8 @@
 """A stop waits only for a run with work to save: steps taken since its last checkpoint.
 
 Before (6661910) every run was waited for until its next step boundary, and a run's first step compiles
-its kernels: 20-40 s on two loaded cores with Taichi's kernel cache cold, as in a fresh installation.
+its kernels: with Taichi's kernel cache cold, as in a fresh installation, ~8 s for the Sod tube and over
+25 s for a loop collision on two loaded cores.
 
 - ``taisph evolve`` stopped by Ctrl-C while its collision, in a worker, compiled: the command waited the whole
   25-s grace for a checkpoint equal to the one the run had (33.7 s in the project's CI; 37.6 s here with
