@@ -75,7 +75,8 @@ def request_stop(keys: Iterable[str]) -> int:
 def step_taken() -> None:
     """The run in this thread has taken a step: it has work that its checkpoint does not hold."""
     ident = threading.get_ident()
-    if ident in _runs:   # a run in the main thread is not registered (module doc)
+    # a run in the main thread is not registered (module doc); the lock only at the first step since a checkpoint
+    if ident in _runs and ident not in _unsaved:
         with _lock:
             _unsaved.add(ident)
 
