@@ -15,10 +15,21 @@ bound read-only, or a batch job whose ``HOME`` does not exist cannot write there
 directory of this user's own under the system's temporary directory instead (``/tmp/taisph-<user>/``), with
 one line saying so; Taichi's choice is handed to the processes started later (the workers of an embedded
 Dask cluster) through ``TI_OFFLINE_CACHE_FILE_PATH``.  A directory that can be written is used as before.
+
+A command that ends because a file system takes no more data (a full disk, a quota, a file-size limit) ends
+without Taichi's write of its kernel cache (:func:`end_keeping_the_kernel_cache`).  Taichi 1.7.4 writes the
+cache's index, ``ticache.tcb``, in place when its program is destroyed at the interpreter's end; on such a
+file system the index is cut short, and the next process to end finds it corrupted and deletes every cached
+kernel (Taichi's ``CacheCleaner`` treats a corrupted index as one of an older version).  Measured in the
+test suite (``tests/test_io_disk_full.py``, ``taisph run`` under ``RLIMIT_FSIZE`` = 6 kB): the index cut
+from 64,460 to 6,000 bytes, then 379 cached kernels deleted at the next process's exit, and every later
+process compiled again what it had loaded before.
 """
 
 from __future__ import annotations
 
+import atexit
+import errno
 import getpass
 import os
 import sys
@@ -29,6 +40,9 @@ from pathlib import Path
 TAICHI_CACHE_ENV = "TI_OFFLINE_CACHE_FILE_PATH"
 
 _said: set[str] = set()
+
+#: the errors of a file system that takes no more data
+FULL_ERRNOS = frozenset({errno.ENOSPC, errno.EFBIG, errno.EDQUOT})
 
 
 def _say(note: str) -> None:
@@ -102,5 +116,30 @@ def taichi_kernel_cache() -> bool:
     return True
 
 
-__all__ = ["TAICHI_CACHE_ENV", "taichi_default_cache", "taichi_kernel_cache", "user_temp_dir",
-           "why_not_writable", "writable_dir"]
+def file_system_full(exc: BaseException | None) -> bool:
+    """Whether ``exc``, or an exception it was raised from or while handling, is a file system that takes
+    no more data (``ENOSPC``, ``EFBIG``, ``EDQUOT``)."""
+    seen: set[int] = set()
+    while exc is not None and id(exc) not in seen:
+        seen.add(id(exc))
+        if isinstance(exc, OSError) and exc.errno in FULL_ERRNOS:
+            return True
+        exc = exc.__cause__ or exc.__context__
+    return False
+
+
+def end_keeping_the_kernel_cache(code: int) -> None:
+    """End the process now with exit status ``code``: Python's exit handlers run, the interpreter's tear-down
+    does not, and with it Taichi's write of its kernel cache (module docstring).  The kernels this process
+    compiled are not cached; the cache stays as it was.  For a command that ends on a full file system."""
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):   # a stream closed, or itself on the full file system
+            pass
+    atexit._run_exitfuncs()
+    os._exit(code)
+
+
+__all__ = ["FULL_ERRNOS", "TAICHI_CACHE_ENV", "end_keeping_the_kernel_cache", "file_system_full",
+           "taichi_default_cache", "taichi_kernel_cache", "user_temp_dir", "why_not_writable", "writable_dir"]

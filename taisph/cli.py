@@ -38,7 +38,7 @@ import os
 import sys
 from pathlib import Path
 
-from taisph import streams
+from taisph import caches, streams
 from taisph.campaign import cli as campaign_cli
 from taisph.errors import TaisphError, WriteError, one_line
 from taisph.evolve import cli as evolve_cli
@@ -452,6 +452,15 @@ def _working_directory_exists() -> None:
                           "cd to one that exists and run the command again") from None
 
 
+def _end_on_a_full_file_system(argv: list[str] | None, exc: BaseException) -> None:
+    """The command (not a call of :func:`main` from Python) that stops because a file system takes no more
+    data ends here, exit 2, without Taichi's write of its kernel cache: written onto that file system, the
+    cache's index is cut short and the next process deletes every cached kernel (:mod:`taisph.caches`)."""
+    if argv is None and caches.file_system_full(exc):
+        _startup.restore()
+        caches.end_keeping_the_kernel_cache(2)
+
+
 def main(argv: list[str] | None = None) -> int:
     if argv is None:            # the command itself, not a call from Python: outlive a hung-up terminal
         streams.install()
@@ -469,10 +478,12 @@ def main(argv: list[str] | None = None) -> int:
         return COMMANDS[args.command](args)
     except TaisphError as exc:
         print(f"taisph: error: {one_line(exc)}", file=sys.stderr)
+        _end_on_a_full_file_system(argv, exc)
         return 2
     except OSError as exc:   # the file system refused: read-only or missing directory, name too long, disk full
         where = f" ({exc.filename})" if exc.filename else ""
         print(f"taisph: error: {exc.strerror or ' '.join(str(exc).split())}{where}", file=sys.stderr)
+        _end_on_a_full_file_system(argv, exc)
         return 2
     except KeyboardInterrupt:
         print("taisph: interrupted", file=sys.stderr)

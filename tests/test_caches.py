@@ -123,3 +123,35 @@ def test_a_planet_profile_is_cached_where_it_can_be(tmp_path, monkeypatch) -> No
     monkeypatch.setattr(planet, "planet_profile", no_woma)
     again = planet.build_planet(SPEC, 2000, mats, "basalt_sesame", h_factor=1.3, seed=3).profile
     np.testing.assert_array_equal(first.rho, again.rho)
+
+
+def test_a_full_file_system_is_found_in_the_chain_of_an_error() -> None:
+    """The commands end without writing the kernel cache when a full file system stopped them, whatever
+    error carried it to the top: the OSError itself, one raised from it, or one raised while handling it
+    with its context suppressed (``raise ... from None``, as taisph's own messages are)."""
+    import errno
+
+    from taisph.errors import WriteError
+
+    def chained(os_errno: int, how: str) -> BaseException:
+        try:
+            try:
+                raise OSError(os_errno, os.strerror(os_errno), "snap_00000.h5")
+            except OSError as exc:
+                if how == "cause":
+                    raise WriteError("cannot write") from exc
+                if how == "none":
+                    raise WriteError("cannot write") from None
+                raise
+        except BaseException as top:   # noqa: BLE001 - the error as main() sees it
+            return top
+
+    for code in (errno.ENOSPC, errno.EFBIG, errno.EDQUOT):
+        for how in ("itself", "cause", "none"):
+            assert caches.file_system_full(chained(code, how)), (code, how)
+    for code in (errno.EACCES, errno.EROFS, errno.ENAMETOOLONG):
+        assert not caches.file_system_full(chained(code, "cause")), code
+    assert not caches.file_system_full(WriteError("no cause")) and not caches.file_system_full(None)
+    a, b = RuntimeError("a"), RuntimeError("b")
+    a.__context__, b.__context__ = b, a    # a cycle ends the walk
+    assert not caches.file_system_full(a)

@@ -180,13 +180,19 @@ def test_a_truncated_nbody_archive_is_an_error_when_written(tmp_path) -> None:
     assert info.value.filename == str(path)
 
 
-def _cli_limited(limit: int, *args: str) -> subprocess.CompletedProcess:
+def _cli_limited(limit: int, *args: str, env: dict | None = None) -> subprocess.CompletedProcess:
     def limit_files() -> None:
         signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
         resource.setrlimit(resource.RLIMIT_FSIZE, (limit, resource.getrlimit(resource.RLIMIT_FSIZE)[1]))
 
     return subprocess.run([sys.executable, "-m", "taisph", *args], capture_output=True, text=True,
-                          preexec_fn=limit_files, timeout=600)
+                          preexec_fn=limit_files, timeout=600, env=env)
+
+
+def _index(cache: Path) -> bytes | None:
+    """Taichi's index of the cached kernels (None: there is none)."""
+    path = cache / "ticache.tcb"
+    return path.read_bytes() if path.is_file() else None
 
 
 def _snapshots(run_dir: Path) -> dict[str, bytes]:
@@ -203,16 +209,23 @@ def straight_run(tmp_path_factory) -> Path:
 
 
 def test_taisph_run_failing_its_first_write_keeps_nothing_and_says_so(tmp_path) -> None:
-    """The first snapshot (52 kB) cannot be written: one line, and no run directory is left behind."""
+    """The first snapshot (52 kB) cannot be written: one line, and no run directory is left behind.  And
+    Taichi's kernel cache is left as it was: the process used to write the cache's index at exit, cut short
+    at the file-size limit (64,460 bytes to 6,000), and the next process to end then deleted every cached
+    kernel (:mod:`taisph.caches`).  The process is given a kernel cache of its own, empty, so that it has
+    kernels to write there, and the session's cache takes no harm if it did."""
     out = tmp_path / "run"
+    cache = tmp_path / "ticache"
+    cache.mkdir()
     res = _cli_limited(6_000, "run", str(RINGS), "--out", str(out), "--quiet", "--threads", "1",
-                       *sum((["--set", o] for o in SMALL), []))
+                       *sum((["--set", o] for o in SMALL), []), env={**os.environ, "TI_OFFLINE_CACHE_FILE_PATH": str(cache)})
     lines = [ln for ln in res.stderr.splitlines() if ln.strip() and not ln.startswith("[Taichi]")]
     assert res.returncode == 2, res.stderr[-3000:]
     assert len(lines) == 1 and lines[0].startswith("taisph: error: cannot write the run directory"), lines
     assert "File too large" in lines[0] and "snap_00000.h5" in lines[0], lines
     assert "nothing was kept: run the same command again" in lines[0]
     assert not out.exists()
+    assert _index(cache) is None, "the kernel cache's index was written on the full file system at the end"
 
 
 @pytest.mark.parametrize("writer", ["write_snapshot", "write_checkpoint", "write_xdmf", "ConservedLog.append"])

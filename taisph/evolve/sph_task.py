@@ -45,7 +45,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 import taisph.runtime as runtime
-from taisph import stops
+from taisph import caches, stops
 from taisph.errors import ConfigError, TaisphError, WriteError, one_line
 from taisph.evolve.loop import TASK_FAILED
 from taisph.io.atomic import atomic_write_text
@@ -171,6 +171,8 @@ def main(argv: list[str]) -> int:
                               json.loads(Path(s_path).read_text()))
     except TaisphError as exc:   # one line for the parent (resolve_sph_in_process), as the CLI writes it
         print(ERROR_PREFIX + one_line(exc), file=sys.stderr)
+        if caches.file_system_full(exc):   # as the CLI: the kernel cache is not written onto a full disk
+            caches.end_keeping_the_kernel_cache(2)
         return 2
     except KeyboardInterrupt:    # SIGTERM from the parent (_child_run): the checkpoint is written
         return 130
