@@ -218,7 +218,8 @@ def test_taisph_run_failing_its_first_write_keeps_nothing_and_says_so(tmp_path) 
     cache = tmp_path / "ticache"
     cache.mkdir()
     res = _cli_limited(6_000, "run", str(RINGS), "--out", str(out), "--quiet", "--threads", "1",
-                       *sum((["--set", o] for o in SMALL), []), env={**os.environ, "TI_OFFLINE_CACHE_FILE_PATH": str(cache)})
+                       *sum((["--set", o] for o in SMALL), []),
+                       env={**os.environ, "TI_OFFLINE_CACHE_FILE_PATH": str(cache)})
     lines = [ln for ln in res.stderr.splitlines() if ln.strip() and not ln.startswith("[Taichi]")]
     assert res.returncode == 2, res.stderr[-3000:]
     assert len(lines) == 1 and lines[0].startswith("taisph: error: cannot write the run directory"), lines
