@@ -100,10 +100,18 @@ def test_a_hang_up_stops_a_sweep_and_its_workers(tmp_path) -> None:
                             "points in", wait_s=1.0,
                             ready=lambda: any((out / "points").glob("*/checkpoint.h5")))
     assert status == 130, status
-    time.sleep(1.0)
-    left = [p for p in psutil.process_iter(["cmdline", "create_time"]) if p.info["create_time"] >= started - 1
-            and (str(out) in " ".join(p.info["cmdline"] or []) or "spawn_main" in " ".join(p.info["cmdline"] or []))]
-    assert not left, left   # neither the command nor a worker process of its cluster
+
+    def left() -> list:
+        return [p for p in psutil.process_iter(["cmdline", "create_time", "ppid", "status"])
+                if p.info["create_time"] >= started - 1 and p.info["status"] != psutil.STATUS_ZOMBIE
+                and (str(out) in " ".join(p.info["cmdline"] or []) or "spawn_main" in " ".join(p.info["cmdline"] or []))]
+
+    # a worker still ending (its interpreter's tear-down) a moment after the command is not left behind; one
+    # that runs on is (once, in a loaded suite, a worker was still there 1 s after the command's exit)
+    deadline = time.time() + 10.0
+    while left() and time.time() < deadline:
+        time.sleep(0.2)
+    assert not left(), [p.info for p in left()]   # neither the command nor a worker process of its cluster
     assert any((out / "points").glob("*/checkpoint.h5"))
 
 
