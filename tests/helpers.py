@@ -98,15 +98,27 @@ has_strength = false
 def outputs_by_thread_count(script: str, tmp_path, threads=(1, 2)) -> dict:
     """Run ``script`` (Python source) once per CPU thread count, each in a fresh interpreter at the repository
     root as ``python -c script THREADS OUT.npz``; returns {threads: the loaded .npz} (thread-count determinism
-    tests: Taichi's thread count is fixed at ``ti.init``)."""
+    tests: Taichi's thread count is fixed at ``ti.init``).
+
+    The interpreters run at the same time: the thread count is part of the key of Taichi's offline cache
+    (``cpu_max_num_threads``, taichi/analysis/offline_cache_util.cpp), so each compiles its kernels itself,
+    and one after the other a cold cache cost both compiles in turn."""
     import numpy as np
 
     root = str(Path(__file__).resolve().parent.parent)
     env = dict(os.environ, PYTHONPATH=root + os.pathsep + os.environ.get("PYTHONPATH", ""))
-    out = {}
-    for n in threads:
-        f = Path(tmp_path) / f"t{n}.npz"
-        subprocess.run([sys.executable, "-c", script, str(n), str(f)], check=True, cwd=root, env=env,
-                       capture_output=True, timeout=600)
-        out[n] = np.load(f)
-    return out
+    files = {n: Path(tmp_path) / f"t{n}.npz" for n in threads}
+    procs = {n: subprocess.Popen([sys.executable, "-c", script, str(n), str(files[n])], cwd=root, env=env,
+                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE) for n in threads}
+    try:
+        for n, proc in procs.items():
+            _, err = proc.communicate(timeout=600)
+            if proc.returncode != 0:
+                raise AssertionError(f"the script with {n} thread(s) exited {proc.returncode}: "
+                                     f"{err.decode(errors='replace')[-2000:]}")
+    finally:
+        for proc in procs.values():
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+    return {n: np.load(f) for n, f in files.items()}
