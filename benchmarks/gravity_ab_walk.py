@@ -7,7 +7,8 @@ both walks run on the same tree (built by this checkout: the build is main's), a
 the first dropped), 1 thread (THREADS).  PREC: the interaction_precision of both (default f64; REV's kernels
 take it when REV has one, i.e. has ``tree._k``); NEWPREC: this checkout's, when it differs (then this
 checkout walks a second solver built on the same particles).  NEWPOT=0: this checkout's walk without the
-potential (``walk(acc)``, pot=None; its potential difference is then not reported).  One JSON line per
+potential (``walk(acc)``, pot=None; its potential difference is then not reported); OLDPOT=0: REV's too, when
+REV can (it has ``scatter_acc_kernel``), so that both sides do the same job.  One JSON line per
 version: min and median process CPU time of a walk (walk + local + scatter kernels), RMS relative force
 error (500 targets, as gravity_ab.py), the largest acceleration and potential differences against REV
 relative to the largest, and whether they are bit-identical.
@@ -26,6 +27,7 @@ REV_OLD_LOCAL = os.environ.get("OLD_LOCAL") == "1"   # REV predates local_kernel
 PREC = os.environ.get("PREC", "f64")
 NEWPREC = os.environ.get("NEWPREC", PREC)
 NEWPOT = os.environ.get("NEWPOT", "1") != "0"
+OLDPOT = os.environ.get("OLDPOT", "1") != "0"
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from git_module import module_at  # noqa: E402
 
@@ -42,8 +44,8 @@ def _walk_old(old, s, acc, pot) -> None:
     """REV's TreeGravity.walk (its walk_kernel signature: no record scratch) on the tree arrays of s."""
     n = s._n
     dt = (s._sum_dt,) if hasattr(old, "_k") else ()       # REV has interaction_precision
-    if hasattr(old, "scatter_acc_kernel"):                 # REV's walk can leave the potential out: keep it
-        dt = (*dt, True)
+    if hasattr(old, "scatter_acc_kernel"):                 # REV's walk can leave the potential out (OLDPOT=0)
+        dt = (*dt, OLDPOT)
     old.walk_kernel(n, s._nsb, s._nchunk, s._mcap, s._pcap, s._xs, s._ms, s._hs, s._brow, s._bfirst, s._sbrow,
                     s._sbb, s._pend, s._qcap, s.group_size, barnes_hut.PEND_RADIUS, s._skip, s._lo_row, s._wnode,
                     s._wmom, s._mlist, s._plist, s._pidx, s._slist, s._sidx, max(int(s.sub_size), 1), s._lrow,
@@ -52,7 +54,10 @@ def _walk_old(old, s, acc, pot) -> None:
     old.local_kernel(s._nsb, s._nchunk, s._xs, s._brow, s._bfirst, s._sbrow, s._sbb, s._skip, s._wnode, s._wmom,
                      s._lrow, s._lnext, s._lcount_s, s._lcount_b, s._lcap, s.eps ** 2, s.quadrupole, s._asort,
                      tree.CPU_GRAIN, *(() if REV_OLD_LOCAL else (s.eps == 0.0,)), *dt)
-    old.scatter_kernel(n, s._ms, s._perm, s.G, s._asort, acc, pot, s._eblock, s._energy)
+    if OLDPOT:
+        old.scatter_kernel(n, s._ms, s._perm, s.G, s._asort, acc, pot, s._eblock, s._energy)
+    else:
+        old.scatter_acc_kernel(n, s._perm, s.G, s._asort, acc)
 
 
 def main() -> None:
@@ -89,9 +94,9 @@ def main() -> None:
                           "err": float(f"{bg._rms_rel(acc[idx], a_ref):.4g}"),
                           "maxdiff_a": float(f"{np.abs(acc - a0).max() / np.abs(a0).max():.3g}"),
                           "maxdiff_phi": (float(f"{np.abs(pot - p0).max() / np.abs(p0).max():.3g}")
-                                          if NEWPOT or k != "new" else None),
+                                          if NEWPOT and OLDPOT else None),
                           "identical": bool(np.array_equal(acc, a0) and (np.array_equal(pot, p0)
-                                                                          or not NEWPOT and k == "new")),
+                                                                          or not (NEWPOT and OLDPOT))),
                           "int_per_p": [round(v / n) for v in inter], "soft_per_p": round(soft / n),
                           "local": loc, "load": os.getloadavg()[0]}), flush=True)
 
