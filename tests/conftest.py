@@ -16,17 +16,6 @@ import taisph.runtime as runtime
 runtime.init(arch=os.environ.get("TAISPH_TEST_ARCH", "cpu"), precision="f64")
 
 
-def pytest_collection_modifyitems(config, items) -> None:
-    """Tests marked ``late`` run after all the others, in their own order.
-
-    They stop or kill commands, workers and child processes while these compile their first kernels.  A
-    process killed writes nothing to Taichi's offline cache (Taichi stores it when the process ends), so on
-    a cold cache (a fresh CI machine) those compiles are lost, and the resumed command compiles all again.
-    Run last, they find the kernels that the ordinary runs of the same scenarios, with the same thread
-    count (part of a cached kernel's key), stored before them."""
-    items[:] = sorted(items, key=lambda item: item.get_closest_marker("late") is not None)
-
-
 @pytest.fixture
 def rng() -> np.random.Generator:
     return np.random.default_rng(12345)

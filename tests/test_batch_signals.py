@@ -23,8 +23,6 @@ from taisph.interrupts import stop_signals
 from taisph.io.checkpoint import read_checkpoint
 
 ROOT = Path(__file__).resolve().parent.parent
-# these tests stop commands while their workers or children compile: after the rest (tests/conftest.py)
-pytestmark = pytest.mark.late
 SOD = str(ROOT / "scenarios" / "sod.toml")
 SLOW = ["--set", "setup.spacing=0.001", "--set", "simulation.output_interval=10"]   # ~60 s to t = 50 s
 

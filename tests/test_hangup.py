@@ -28,8 +28,6 @@ from taisph.streams import SurvivingStream
 from .test_parallel import TINY
 
 ROOT = Path(__file__).resolve().parent.parent
-# these tests stop commands while their workers or children compile: after the rest (tests/conftest.py)
-pytestmark = pytest.mark.late
 SOD = ROOT / "scenarios" / "sod.toml"
 
 
@@ -98,8 +96,7 @@ def test_a_hang_up_stops_a_sweep_and_its_workers(tmp_path) -> None:
     out = tmp_path / "S"
     started = time.time()
     status = _on_a_terminal(["sweep", str(tmp_path / "tiny.toml"), "--vary", "impact.speed=1500,2000", "--set",
-                             "simulation.end_time=200.0", "--out", str(out), "--workers", "1",
-                             "--threads-per-worker", "1"],   # as the sweeps before it (tests/conftest.py)
+                             "simulation.end_time=200.0", "--out", str(out), "--workers", "1"],
                             "points in", wait_s=1.0,
                             ready=lambda: any((out / "points").glob("*/checkpoint.h5")))
     assert status == 130, status

@@ -25,8 +25,6 @@ from .test_parallel import TINY
 
 ROOT = Path(__file__).resolve().parent.parent
 SCENARIOS = ROOT / "scenarios"
-# these tests stop commands while their workers or children compile: after the rest (tests/conftest.py)
-pytestmark = pytest.mark.late
 
 
 def test_sigint_reaches_python_after_a_rebound_integration() -> None:
@@ -82,10 +80,8 @@ def _one_stop_line(proc: subprocess.Popen, err: str, resume: str) -> None:
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["ctrl-c", "sigterm"])
 def test_a_sweep_stops_in_one_line_and_resumes(tmp_path, sig) -> None:
     (tmp_path / "tiny.toml").write_text(TINY.replace("ANGLE", "0.0"))
-    # one thread, as the sweeps run before this (test_stdout_is_the_result.py), whose cached kernels the
-    # worker then finds (tests/conftest.py)
     argv = ["sweep", "tiny.toml", "--vary", "impact.speed=1500,2000", "--set", "simulation.end_time=8.0",
-            "--out", "S", "--workers", "1", "--threads-per-worker", "1", "--quiet"]
+            "--out", "S", "--workers", "1", "--quiet"]
     proc = _start(argv, tmp_path)
     err, _ = _stop(proc, sig, lambda: any((tmp_path / "S" / "points").glob("*/checkpoint.h5")), "the sweep")
     _one_stop_line(proc, err, "taisph sweep --resume S")

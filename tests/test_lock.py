@@ -238,13 +238,11 @@ def test_sweep_evolve_and_pipeline_are_refused_while_another_process_writes(tiny
     _refused(["pipeline", str(tiny), "--out", str(tmp_path / "pipe")], tmp_path / "pipe", capsys)
 
 
-# one thread, as the campaign workers of tests/test_parallel.py, which run the same scenario before: their
-# cached kernels are found (the thread count is part of the cache's key, tests/conftest.py)
 RUN_TASK = textwrap.dedent("""
     import sys
     import taisph.runtime as runtime
     from taisph.parallel.tasks import run_scenario
-    runtime.init(arch="cpu", precision="f64", threads=1)
+    runtime.init(arch="cpu", precision="f64")   # as the tests' own runtime (conftest.py)
     print(run_scenario(sys.argv[1], sys.argv[2], sys.argv[3:])["state"], flush=True)
 """)
 
@@ -254,10 +252,8 @@ def test_a_task_on_a_run_another_process_writes_waits_and_reuses_it(tiny, tmp_pa
     first (stopped with SIGSTOP once it writes, so that it is surely still running) and then reuses its run,
     whose log and snapshots are those of one run straight through."""
     over = ["simulation.end_time=3.0"]
-    straight = tmp_path / "straight"   # run as the first task is, the same bits (the same thread count)
-    once = subprocess.run([sys.executable, "-c", RUN_TASK, str(tiny), str(straight), *over], cwd=ROOT,
-                          capture_output=True, text=True, timeout=600)
-    assert once.returncode == 0 and once.stdout.split()[-1] == "ran", once.stderr
+    straight = tmp_path / "straight"
+    assert run_scenario(tiny, straight, over)["state"] == "ran"
     d = tmp_path / "shared"
     first = subprocess.Popen([sys.executable, "-c", RUN_TASK, str(tiny), str(d), *over], cwd=ROOT,
                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
