@@ -54,7 +54,7 @@ def _walk_old(old, s, acc, pot) -> None:
     old.local_kernel(s._nsb, s._nchunk, s._xs, s._brow, s._bfirst, s._sbrow, s._sbb, s._skip, s._wnode, s._wmom,
                      s._lrow, s._lnext, s._lcount_s, s._lcount_b, s._lcap, s.eps ** 2, s.quadrupole, s._asort,
                      tree.CPU_GRAIN, *(() if REV_OLD_LOCAL else (s.eps == 0.0,)), *dt)
-    if OLDPOT:
+    if OLDPOT or not hasattr(old, "scatter_acc_kernel"):
         old.scatter_kernel(n, s._ms, s._perm, s.G, s._asort, acc, pot, s._eblock, s._energy)
     else:
         old.scatter_acc_kernel(n, s._perm, s.G, s._asort, acc)
