@@ -101,15 +101,15 @@ def outputs_by_thread_count(script: str, tmp_path, threads=(1, 2)) -> dict:
     tests: Taichi's thread count is fixed at ``ti.init``).
 
     The interpreters run at the same time: the thread count is part of the key of Taichi's offline cache
-    (``cpu_max_num_threads``, taichi/analysis/offline_cache_util.cpp), so each compiles its kernels itself,
-    and one after the other a cold cache cost both compiles in turn."""
+    (``cpu_max_num_threads``, taichi/analysis/offline_cache_util.cpp), so each compiles its kernels itself;
+    run one after the other, on a cold cache they paid both compiles in turn."""
     import numpy as np
 
     root = str(Path(__file__).resolve().parent.parent)
     env = dict(os.environ, PYTHONPATH=root + os.pathsep + os.environ.get("PYTHONPATH", ""))
     files = {n: Path(tmp_path) / f"t{n}.npz" for n in threads}
     procs = {n: subprocess.Popen([sys.executable, "-c", script, str(n), str(files[n])], cwd=root, env=env,
-                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE) for n in threads}
+                                 stdout=subprocess.DEVNULL, stderr=subprocess.PIPE) for n in threads}
     try:
         for n, proc in procs.items():
             _, err = proc.communicate(timeout=600)

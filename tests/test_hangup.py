@@ -102,16 +102,18 @@ def test_a_hang_up_stops_a_sweep_and_its_workers(tmp_path) -> None:
     assert status == 130, status
 
     def left() -> list:
-        return [p for p in psutil.process_iter(["cmdline", "create_time", "ppid", "status"])
+        return [p for p in psutil.process_iter(["cmdline", "create_time", "status"])
                 if p.info["create_time"] >= started - 1 and p.info["status"] != psutil.STATUS_ZOMBIE
                 and (str(out) in " ".join(p.info["cmdline"] or []) or "spawn_main" in " ".join(p.info["cmdline"] or []))]
 
     # a worker still ending (its interpreter's tear-down) a moment after the command is not left behind; one
     # that runs on is (once, in a loaded suite, a worker was still there 1 s after the command's exit)
     deadline = time.time() + 10.0
-    while left() and time.time() < deadline:
+    procs = left()
+    while procs and time.time() < deadline:
         time.sleep(0.2)
-    assert not left(), [p.info for p in left()]   # neither the command nor a worker process of its cluster
+        procs = left()
+    assert not procs, [p.info for p in procs]   # neither the command nor a worker process of its cluster
     assert any((out / "points").glob("*/checkpoint.h5"))
 
 
